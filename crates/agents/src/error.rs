@@ -47,6 +47,37 @@ pub enum AgentsError {
     /// A candle operation failed (only in the stock reference paths).
     #[error("candle: {0}")]
     Candle(#[from] candle_core::Error),
+    /// The environment refused a call (an IO error on a robot, a bug in a simulator).
+    #[error("environment: {0}")]
+    Env(Box<dyn std::error::Error + Send + Sync + 'static>),
+    /// Training produced a value that is not finite (logits, a loss): the run diverged.
+    #[error("training diverged: {what}")]
+    Diverged {
+        /// What was not finite, and where.
+        what: String,
+    },
+    /// A checkpoint does not fit the trainer it is restored into (another agent, another
+    /// number of workers or environments).
+    #[error("checkpoint does not fit this trainer: {what}")]
+    IncompatibleCheckpoint {
+        /// What differs.
+        what: String,
+    },
+    /// A worker thread panicked (a bug, reported instead of taking the process down).
+    #[error("worker {worker} panicked: {message}")]
+    WorkerPanicked {
+        /// The worker's index.
+        worker: usize,
+        /// The panic message, if it was a string.
+        message: String,
+    },
+}
+
+impl AgentsError {
+    /// Wraps an environment's error.
+    pub fn env(e: impl std::error::Error + Send + Sync + 'static) -> Self {
+        AgentsError::Env(Box::new(e))
+    }
 }
 
 /// `Result` with [`AgentsError`].

@@ -2,9 +2,10 @@
 //! passes on flat parameter buffers, PyTorch-semantics optimisers, losses, returns and
 //! checkpoints, on candle.
 //!
-//! Not an algorithm crate and not a domain crate: it never names `finger-sim`, `belief` or
-//! `robot-ur5e`, and the algorithm loops (A3C workers, DAgger iterations, DRQN replay) live
-//! above it. It sees observations only as `f32` rows.
+//! Not a domain crate: it never names `finger-sim`, `belief` or `robot-ur5e`. Its algorithms
+//! ([`a3c`], and the ones of later issues) are generic over `rl_core::Env` and read their
+//! inputs through a [`trainer::Features`] source the caller picks; they see observations only
+//! as `f32` rows.
 //!
 //! Entry points:
 //! - [`models`]: [`ActorCritic`] (LSTM → actor/critic), [`MlpActorCritic`] (the experts),
@@ -14,6 +15,10 @@
 //! - [`loss`], [`policy`] (categorical sampling from a caller's `rl_core::seed` stream),
 //!   [`returns`] (n-step returns and GAE, bootstrapping at truncation and not at termination);
 //! - [`checkpoint`]: weights, optimiser statistics and RNG positions in one safetensors file;
+//! - [`trainer`]: the [`Trainer`] interface the command line drives (train to a step count,
+//!   evaluate, checkpoint, restore), feature sources and the batched evaluator;
+//! - [`a3c`]: asynchronous advantage actor-critic, the two experts' algorithm;
+//! - [`episodes`]: environments with per-episode seeds, whose positions checkpoint exactly;
 //! - [`stock`]: the same networks from stock candle layers with autograd, the reference the
 //!   hand-written passes are tested and benchmarked against.
 //!
@@ -47,7 +52,9 @@
 
 #![warn(clippy::unwrap_used, clippy::expect_used)]
 
+pub mod a3c;
 pub mod checkpoint;
+pub mod episodes;
 mod error;
 pub mod init;
 pub mod kernels;
@@ -59,9 +66,11 @@ pub mod params;
 pub mod policy;
 pub mod returns;
 pub mod stock;
+pub mod trainer;
 
 pub use checkpoint::{Checkpoint, Manifest};
 pub use error::{AgentsError, Result};
 pub use models::{ActorCritic, LstmPolicy, LstmQNet, MlpActorCritic, MlpShape, RecurrentShape, SeqInput};
 pub use optim::{Adam, AdamConfig, Optimizer, RmsProp, RmsPropConfig, Shared, clip_grad_norm};
 pub use params::{Grads, Params};
+pub use trainer::{EvalStats, Features, Trainer};

@@ -1,0 +1,227 @@
+//! The interface every algorithm of the workspace implements, so that the command line that
+//! trains, evaluates, checkpoints and resumes is written once ([`Trainer`]), and the pieces
+//! an algorithm needs to read its inputs from any [`rl_core::Env`] ([`Features`]).
+//!
+//! Conventions every implementation keeps:
+//! - [`Trainer::train_until`] runs until the environment steps consumed by training (all
+//!   workers, all rollouts) reach a target, then returns with every worker stopped: the only
+//!   synchronisation point of an asynchronous algorithm is this return, where the caller
+//!   evaluates and checkpoints;
+//! - [`Trainer::evaluate`] plays episode `i` from `reset(Some(eval_episode_seed(seed, i)))`
+//!   and samples its actions from `seed::rng(seed, &[streams::ACT, i])`, so the result of an
+//!   evaluation depends on the parameters and the seed only, not on batching or threads, and
+//!   other code can replay the same start states (a scripted baseline on the same episodes);
+//! - [`Trainer::checkpoint`] after `train_until` returned captures everything the next
+//!   `train_until` reads, so that [`Trainer::restore`] into a freshly built trainer continues
+//!   the same run (bit for bit where the algorithm is deterministic, e.g. one A3C worker).
+
+use rand_pcg::Pcg64;
+use rl_core::{Env, Observation, Privileged, seed};
+use serde::{Deserialize, Serialize};
+
+use crate::checkpoint::Checkpoint;
+use crate::error::{AgentsError, Result};
+
+/// Builds one environment; a trainer calls it once per environment it runs.
+pub type EnvFactory<E> = Box<dyn Fn() -> E + Send + Sync>;
+
+/// What a network reads from an environment: the features of its current state.
+///
+/// The caller picks the source (the observation, the privileged state, a compact belief), so
+/// the algorithm stays generic over `E`.
+pub trait Features<E: Env>: Send + Sync {
+    /// Length of the feature vector for environments like `env`.
+    fn dim(&self, env: &E) -> usize;
+    /// Writes the features of the state `env` is in, whose observation is `obs`.
+    ///
+    /// # Panics
+    /// May panic if `out.len() != self.dim(env)`.
+    fn write(&self, env: &E, obs: &E::Obs, out: &mut [f32]);
+}
+
+/// The observation's own features ([`Observation::write_features`]).
+#[derive(Clone, Copy, Debug, Default)]
+pub struct ObsFeatures;
+
+impl<E: Env> Features<E> for ObsFeatures {
+    fn dim(&self, env: &E) -> usize {
+        env.spec().obs_dim
+    }
+    fn write(&self, _env: &E, obs: &E::Obs, out: &mut [f32]) {
+        obs.write_features(out);
+    }
+}
+
+/// The privileged features ([`Privileged::write_privileged`]): what a full-state expert or
+/// an asymmetric critic reads.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct PrivilegedFeatures;
+
+impl<E: Privileged> Features<E> for PrivilegedFeatures {
+    fn dim(&self, env: &E) -> usize {
+        env.privileged_dim()
+    }
+    fn write(&self, env: &E, _obs: &E::Obs, out: &mut [f32]) {
+        env.write_privileged(out);
+    }
+}
+
+/// The result of [`Trainer::evaluate`].
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct EvalStats {
+    /// Episodes played.
+    pub episodes: u64,
+    /// Episodes that ended by termination with a positive return (in the Finger domain: the
+    /// right bump was pushed right).
+    pub successes: u64,
+    /// `successes / episodes`.
+    pub success_rate: f64,
+    /// Mean episode length in steps.
+    pub mean_length: f64,
+    /// Mean undiscounted return.
+    pub mean_return: f64,
+}
+
+/// One trainable agent, as the command line drives it.
+pub trait Trainer: Send {
+    /// OS threads `train_until` keeps busy (A3C: its workers).
+    fn threads(&self) -> usize;
+
+    /// Environment steps consumed by training so far (all workers, all rollouts).
+    fn env_steps(&self) -> u64;
+
+    /// Trains until [`Trainer::env_steps`] reaches `target` (it may overshoot by less than
+    /// one rollout per worker). `progress` is called on the calling thread, a few times a
+    /// second, with the current step count.
+    fn train_until(&mut self, target: u64, progress: &mut dyn FnMut(u64)) -> Result<()>;
+
+    /// Plays `episodes` evaluation episodes with the current parameters (see the module docs
+    /// for the seeding rule); `greedy` takes the most likely action instead of sampling.
+    fn evaluate(&mut self, episodes: u64, seed: u64, greedy: bool) -> Result<EvalStats>;
+
+    /// The names of the metrics [`Trainer::take_metrics`] returns, CleanRL-style
+    /// (`losses/value`, `charts/entropy`, ...), fixed for the trainer's lifetime.
+    fn metric_names(&self) -> Vec<String>;
+
+    /// The metrics since the last call (means over the updates and episodes in between).
+    fn take_metrics(&mut self) -> Vec<f64>;
+
+    /// Everything needed to continue this run (parameters, optimiser statistics, RNG
+    /// positions, environment positions, counters).
+    fn checkpoint(&self) -> Result<Checkpoint>;
+
+    /// Continues the run a [`Trainer::checkpoint`] captured; refuses one of another shape.
+    fn restore(&mut self, checkpoint: &Checkpoint) -> Result<()>;
+}
+
+/// The seed of evaluation episode `i` under evaluation seed `seed`.
+pub fn eval_episode_seed(seed: u64, i: u64) -> u64 {
+    seed::derive(seed, &[seed::streams::EVAL, i])
+}
+
+/// The action stream of evaluation episode `i`.
+pub fn eval_action_rng(seed: u64, i: u64) -> Pcg64 {
+    seed::rng(seed, &[seed::streams::ACT, i])
+}
+
+/// The episodes in flight during [`evaluate_batched`]: row `j` of each slice is one episode.
+#[derive(Debug)]
+pub struct EvalBatch<'a, E: Env> {
+    /// The environments.
+    pub envs: &'a [E],
+    /// Their current observations.
+    pub obs: &'a [E::Obs],
+    /// Each row's evaluation episode index (a recurrent policy keys its state on it).
+    pub episode: &'a [u64],
+    /// Whether each row is at the first step of its episode.
+    pub first_step: &'a [bool],
+    /// Each row's action stream.
+    pub rngs: &'a mut [Pcg64],
+}
+
+/// Plays `episodes` evaluation episodes, `width` at a time, asking `act` for one action per
+/// row of each [`EvalBatch`]; episode `i` follows the seeding rule of the module docs.
+///
+/// Rows of finished episodes are refilled with the next episode; once none is left they are
+/// dropped, so the batch shrinks at the end. The statistics are sums of integers and of each
+/// episode's own return, so they do not depend on `width`.
+pub fn evaluate_batched<E: Env>(
+    make_env: &dyn Fn() -> E,
+    episodes: u64,
+    seed: u64,
+    width: usize,
+    mut act: impl FnMut(&mut EvalBatch<'_, E>, &mut [usize]) -> Result<()>,
+) -> Result<EvalStats> {
+    let width = width.max(1).min(episodes.max(1) as usize);
+    let mut envs = Vec::with_capacity(width);
+    let mut obs = Vec::with_capacity(width);
+    let mut ids = Vec::with_capacity(width);
+    let mut first = Vec::with_capacity(width);
+    let mut rngs = Vec::with_capacity(width);
+    let mut returns = Vec::with_capacity(width);
+    let mut lengths = Vec::with_capacity(width);
+    let mut next = 0u64;
+    while next < episodes && envs.len() < width {
+        let mut env = make_env();
+        obs.push(env.reset(Some(eval_episode_seed(seed, next))).map_err(AgentsError::env)?);
+        envs.push(env);
+        ids.push(next);
+        first.push(true);
+        rngs.push(eval_action_rng(seed, next));
+        returns.push(0.0f64);
+        lengths.push(0u64);
+        next += 1;
+    }
+    let (mut successes, mut total_len, mut total_ret) = (0u64, 0u64, 0.0f64);
+    let mut actions = vec![0usize; envs.len()];
+    while !envs.is_empty() {
+        let rows = envs.len();
+        actions.resize(rows, 0);
+        act(
+            &mut EvalBatch { envs: &envs, obs: &obs, episode: &ids, first_step: &first, rngs: &mut rngs },
+            &mut actions[..rows],
+        )?;
+        let mut j = 0;
+        while j < envs.len() {
+            let step = envs[j].step(actions[j]).map_err(AgentsError::env)?;
+            first[j] = false;
+            returns[j] += f64::from(step.reward);
+            lengths[j] += 1;
+            if !step.done() {
+                obs[j] = step.obs;
+                j += 1;
+                continue;
+            }
+            successes += u64::from(step.terminated && returns[j] > 0.0);
+            total_len += lengths[j];
+            total_ret += returns[j];
+            if next < episodes {
+                obs[j] = envs[j].reset(Some(eval_episode_seed(seed, next))).map_err(AgentsError::env)?;
+                ids[j] = next;
+                first[j] = true;
+                rngs[j] = eval_action_rng(seed, next);
+                returns[j] = 0.0;
+                lengths[j] = 0;
+                next += 1;
+                j += 1;
+            } else {
+                envs.swap_remove(j);
+                obs.swap_remove(j);
+                ids.swap_remove(j);
+                first.swap_remove(j);
+                rngs.swap_remove(j);
+                returns.swap_remove(j);
+                lengths.swap_remove(j);
+                actions.swap_remove(j);
+            }
+        }
+    }
+    let n = episodes.max(1) as f64;
+    Ok(EvalStats {
+        episodes,
+        successes,
+        success_rate: successes as f64 / n,
+        mean_length: total_len as f64 / n,
+        mean_return: total_ret / n,
+    })
+}
