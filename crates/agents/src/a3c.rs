@@ -147,6 +147,10 @@ impl A3cConfig {
     }
 }
 
+/// The prefix of [`A3c`]'s tensors and counters in a checkpoint (the shared parameters are
+/// `a3c/shared/<name>`).
+pub const PREFIX: &str = "a3c";
+
 /// The metric names of [`A3c`], in [`Trainer::take_metrics`] order.
 pub const METRICS: [&str; 9] = [
     "losses/policy",
@@ -524,9 +528,6 @@ where
     pub fn params(&self) -> Params {
         self.shared.with(|s| s.params.clone())
     }
-
-    /// The prefix of this trainer's tensors in a checkpoint.
-    pub const PREFIX: &'static str = "a3c";
 }
 
 /// Plays evaluation episodes with an MLP actor-critic on features `X` (greedy or sampled);
@@ -680,26 +681,26 @@ where
         let mut ck = Checkpoint::new();
         ck.manifest.config = serde_json::to_value(&self.config)?;
         self.shared.with(|s| {
-            ck.put_params(&format!("{}/shared", Self::PREFIX), &s.params);
-            ck.put_optimizer(&format!("{}/rmsprop", Self::PREFIX), &s.optimizer, &s.params);
-            ck.manifest.counters.insert(format!("{}/updates", Self::PREFIX), s.updates);
+            ck.put_params(&format!("{}/shared", PREFIX), &s.params);
+            ck.put_optimizer(&format!("{}/rmsprop", PREFIX), &s.optimizer, &s.params);
+            ck.manifest.counters.insert(format!("{}/updates", PREFIX), s.updates);
         });
         let counters = &mut ck.manifest.counters;
         counters.insert("env_steps".into(), self.env_steps);
-        counters.insert(format!("{}/workers", Self::PREFIX), self.workers.len() as u64);
-        counters.insert(format!("{}/envs_per_worker", Self::PREFIX), self.config.envs_per_worker as u64);
-        counters.insert(format!("{}/root_seed", Self::PREFIX), self.root);
-        counters.insert(format!("{}/last_pusher", Self::PREFIX), self.last_pusher as u64);
+        counters.insert(format!("{}/workers", PREFIX), self.workers.len() as u64);
+        counters.insert(format!("{}/envs_per_worker", PREFIX), self.config.envs_per_worker as u64);
+        counters.insert(format!("{}/root_seed", PREFIX), self.root);
+        counters.insert(format!("{}/last_pusher", PREFIX), self.last_pusher as u64);
         for w in &self.workers {
             let snap = w.envs.snapshot();
             for (i, s) in snap.iter().enumerate() {
                 ck.manifest
                     .counters
-                    .insert(format!("{}/worker{}/env{i}/episode", Self::PREFIX, w.index), s.episode);
+                    .insert(format!("{}/worker{}/env{i}/episode", PREFIX, w.index), s.episode);
             }
             let acts = episodes::encode_actions(&snap);
-            ck.put_tensor(&format!("{}/worker{}/actions", Self::PREFIX, w.index), &[acts.len()], &acts);
-            ck.put_rng(&format!("{}/worker{}/act", Self::PREFIX, w.index), &w.rng);
+            ck.put_tensor(&format!("{}/worker{}/actions", PREFIX, w.index), &[acts.len()], &acts);
+            ck.put_rng(&format!("{}/worker{}/act", PREFIX, w.index), &w.rng);
         }
         Ok(ck)
     }
@@ -710,7 +711,7 @@ where
                 what: format!("counter {name} is missing"),
             })
         };
-        let p = Self::PREFIX;
+        let p = PREFIX;
         let n_workers = counter(format!("{p}/workers"))?;
         let n_envs = counter(format!("{p}/envs_per_worker"))?;
         if n_workers != self.workers.len() as u64 || n_envs != self.config.envs_per_worker as u64 {

@@ -7,7 +7,8 @@
 
 use anyhow::{Result, bail};
 use belief::{BeliefEnv, FingerBelief};
-use finger_sim::{Action, BumpPair, Theta};
+use experiments::scripted::Sweep;
+use finger_sim::BumpPair;
 use rl_core::Env;
 
 #[derive(clap::Args, Debug)]
@@ -15,32 +16,6 @@ pub struct DemoArgs {
     /// Seed of the episode's start state.
     #[arg(long, default_value_t = 0)]
     seed: u64,
-}
-
-/// The scripted sweep: soft left to the wall, then soft right, stiff right on the second bump.
-#[derive(Debug, Default)]
-struct Sweep {
-    reached_wall: bool,
-    bumps_met: u32,
-}
-
-impl Sweep {
-    fn act(&mut self, theta: Theta, cart: u8) -> Action {
-        if !self.reached_wall {
-            if cart == 0 {
-                self.reached_wall = true;
-            } else {
-                return Action::LeftSoft;
-            }
-        }
-        if theta == Theta::Neg {
-            self.bumps_met += 1;
-            if self.bumps_met == 2 {
-                return Action::RightHard;
-            }
-        }
-        Action::RightSoft
-    }
 }
 
 /// The belief as a small map, rows `x_l` and columns `x_r` over the box that holds the support

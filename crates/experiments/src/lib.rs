@@ -6,7 +6,12 @@
 //! file IO, which the library crates below it never do.
 
 pub mod curve;
+pub mod experts;
+pub mod fig4;
 pub mod figures;
+pub mod registry;
 pub mod results;
 pub mod run;
+pub mod scripted;
 pub mod stats;
+pub mod train;

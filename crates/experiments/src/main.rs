@@ -21,6 +21,12 @@ enum Command {
     Demo(demo::DemoArgs),
     /// Build Fig. 2 and the results table from a directory of runs.
     Figures(FiguresArgs),
+    /// Train an agent (see `--agent`), or resume a run with `--resume DIR`.
+    Train(experiments::train::TrainArgs),
+    /// Evaluate a run's latest checkpoint and print one JSON line.
+    Eval(experiments::train::EvalArgs),
+    /// Draw Fig. 4: the POMDP expert's belief along one episode.
+    Fig4(experiments::fig4::Fig4Args),
 }
 
 #[derive(clap::Args, Debug)]
@@ -37,7 +43,14 @@ struct FiguresArgs {
 }
 
 fn main() -> Result<()> {
+    // Logs go to stderr, so that stdout carries only results (`eval`'s JSON line).
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
+    tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).init();
     match Cli::parse().command {
+        Command::Train(args) => experiments::train::train(&args),
+        Command::Eval(args) => experiments::train::eval(&args),
+        Command::Fig4(args) => experiments::fig4::run(&args),
         Command::Demo(args) => demo::run(&args),
         Command::Figures(args) => {
             let results = experiments::results::write_all(&args.runs, &args.out, &args.preamble)?;

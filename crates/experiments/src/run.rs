@@ -58,6 +58,9 @@ pub struct Manifest {
     pub wall_s: f64,
     /// The final evaluation, once complete.
     pub final_eval: Option<EvalSummary>,
+    /// The expert run an imitation agent learned from (`--expert`), if any.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub expert: Option<String>,
 }
 
 /// A run directory.
@@ -88,6 +91,7 @@ impl RunDir {
             env_steps: 0,
             wall_s: 0.0,
             final_eval: None,
+            expert: None,
         })?;
         Ok(run)
     }

@@ -1,0 +1,176 @@
+//! The agents the command line knows, by name: each one is a config type (the run's budget
+//! plus its own hyperparameters) and a function that builds its [`Trainer`].
+//!
+//! The training loop (`train.rs`) is written once against [`Agent`]; adding an agent is one
+//! [`Typed`] entry in [`AGENTS`]. A config file is JSON read over the config type's
+//! `Default` with unknown fields refused; the resolved config (every field) is what a run
+//! records and what its cache key hashes.
+
+use std::path::Path;
+
+use agents::Trainer;
+use anyhow::{Context, Result, bail, ensure};
+use serde::{Deserialize, Serialize, de::DeserializeOwned};
+
+/// The budget and evaluation schedule of a run, common to every agent (the `"run"` object
+/// of a config file).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct RunConfig {
+    /// Training budget in environment steps (all workers, all rollouts).
+    pub env_steps: u64,
+    /// Environment steps between two evaluations (and checkpoints).
+    pub eval_every: u64,
+    /// Episodes of each evaluation on the learning curve.
+    pub eval_episodes: u64,
+    /// Episodes of the final evaluation recorded in the manifest.
+    pub final_eval_episodes: u64,
+    /// Whether evaluations take the most likely action (true) or sample the policy (false).
+    pub eval_greedy: bool,
+}
+
+impl Default for RunConfig {
+    fn default() -> Self {
+        Self {
+            env_steps: 1_000_000,
+            eval_every: 50_000,
+            eval_episodes: 200,
+            final_eval_episodes: 1000,
+            eval_greedy: false,
+        }
+    }
+}
+
+impl RunConfig {
+    /// Refuses impossible values, naming the field.
+    pub fn validate(&self) -> Result<()> {
+        for (name, v) in [
+            ("env_steps", self.env_steps),
+            ("eval_every", self.eval_every),
+            ("eval_episodes", self.eval_episodes),
+            ("final_eval_episodes", self.final_eval_episodes),
+        ] {
+            ensure!(v > 0, "run.{name} must be at least 1 (got 0)");
+        }
+        Ok(())
+    }
+}
+
+/// What every agent's config type provides.
+pub trait AgentConfig: Serialize + DeserializeOwned + Default + Clone + Send + Sync + 'static {
+    /// The run's budget and schedule.
+    fn run(&self) -> &RunConfig;
+    /// The same, mutably (command-line overrides such as `--steps`).
+    fn run_mut(&mut self) -> &mut RunConfig;
+    /// Refuses impossible values, naming the field (`a3c.lr`, `run.eval_every`, ...).
+    fn validate(&self) -> Result<()>;
+    /// OS threads a run with this config keeps busy.
+    fn threads(&self) -> usize;
+}
+
+/// A config after parsing, overriding and validation.
+#[derive(Clone, Debug)]
+pub struct Resolved {
+    /// Every field, as the run records it.
+    pub json: serde_json::Value,
+    /// The run's budget and schedule.
+    pub run: RunConfig,
+    /// OS threads the run keeps busy.
+    pub threads: usize,
+}
+
+impl Resolved {
+    /// The cache key of the config: FNV-1a of its pretty JSON (what `config.json` holds).
+    pub fn hash(&self) -> Result<String> {
+        Ok(crate::run::fnv_hex(serde_json::to_string_pretty(&self.json)?.as_bytes()))
+    }
+}
+
+/// One agent of the command line, object-safe so that the registry is a list.
+pub trait Agent: Sync {
+    /// The `--agent` name.
+    fn name(&self) -> &'static str;
+    /// One line for `--help`-like listings.
+    fn about(&self) -> &'static str;
+    /// Whether the agent imitates an expert run (`--expert DIR` required).
+    fn needs_expert(&self) -> bool;
+    /// Parses `text` (a config file's contents; `None`: the defaults), applies `steps`
+    /// (`--steps`) and validates. `origin` names the source in error messages.
+    fn resolve(&self, text: Option<&str>, origin: &str, steps: Option<u64>) -> Result<Resolved>;
+    /// Builds a fresh trainer from a resolved config.
+    fn build(&self, config: &serde_json::Value, seed: u64, expert: Option<&Path>)
+    -> Result<Box<dyn Trainer>>;
+}
+
+/// Builds a trainer from a typed config, the run's seed and the expert run (if any).
+pub type BuildFn<C> = fn(&C, u64, Option<&Path>) -> Result<Box<dyn Trainer>>;
+
+/// An [`Agent`] from a config type `C` and a builder.
+#[derive(Debug)]
+pub struct Typed<C> {
+    /// The `--agent` name.
+    pub name: &'static str,
+    /// One line about it.
+    pub about: &'static str,
+    /// Whether it needs `--expert`.
+    pub needs_expert: bool,
+    /// Builds its trainer.
+    pub build: BuildFn<C>,
+}
+
+impl<C: AgentConfig> Typed<C> {
+    fn parse(&self, text: Option<&str>, origin: &str) -> Result<C> {
+        match text {
+            None => Ok(C::default()),
+            Some(t) => serde_json::from_str(t).with_context(|| format!("config {origin} for {}", self.name)),
+        }
+    }
+}
+
+impl<C: AgentConfig> Agent for Typed<C> {
+    fn name(&self) -> &'static str {
+        self.name
+    }
+    fn about(&self) -> &'static str {
+        self.about
+    }
+    fn needs_expert(&self) -> bool {
+        self.needs_expert
+    }
+    fn resolve(&self, text: Option<&str>, origin: &str, steps: Option<u64>) -> Result<Resolved> {
+        let mut c = self.parse(text, origin)?;
+        if let Some(s) = steps {
+            c.run_mut().env_steps = s;
+        }
+        c.run().validate().with_context(|| format!("config {origin}"))?;
+        c.validate().with_context(|| format!("config {origin}"))?;
+        Ok(Resolved { json: serde_json::to_value(&c)?, run: c.run().clone(), threads: c.threads() })
+    }
+    fn build(
+        &self,
+        config: &serde_json::Value,
+        seed: u64,
+        expert: Option<&Path>,
+    ) -> Result<Box<dyn Trainer>> {
+        let c: C = serde_json::from_value(config.clone())
+            .with_context(|| format!("the resolved config of {} does not parse", self.name))?;
+        c.validate()?;
+        match (self.needs_expert, expert) {
+            (true, None) => bail!("{} imitates an expert: pass --expert RUN_DIR", self.name),
+            (false, Some(p)) => bail!("{} takes no expert (got --expert {})", self.name, p.display()),
+            _ => {}
+        }
+        (self.build)(&c, seed, expert)
+    }
+}
+
+/// Every agent the command line can train, by name.
+pub static AGENTS: [&dyn Agent; 2] = [&crate::experts::POMDP_EXPERT, &crate::experts::MDP_EXPERT];
+
+/// The agent called `name`.
+pub fn find(name: &str) -> Result<&'static dyn Agent> {
+    AGENTS.iter().copied().find(|a| a.name() == name).with_context(|| {
+        let names: Vec<&str> = AGENTS.iter().map(|a| a.name()).collect();
+        format!("unknown agent {name:?}; the agents are {}", names.join(", "))
+    })
+}

@@ -1,0 +1,475 @@
+//! `experiments train` and `experiments eval`: one loop for every agent of the registry.
+//!
+//! A run alternates `train_until(next evaluation point)`, an evaluation (a row of the
+//! learning curve), a checkpoint and a manifest update, until the step budget; then a final
+//! evaluation marks it complete. Resumption (`--resume DIR`, or `--cache` on an unfinished
+//! run) restores the latest checkpoint and drops the curve rows written after it, so that a
+//! run killed at any point (kill -9 included) ends with the same rows as one never
+//! interrupted: none lost, none twice. Row `S` is written before the checkpoint at `S`,
+//! so a kill between the two only means redoing that interval.
+//!
+//! `--cache` is the contract `cargo xtask reproduce-figures` relies on: a directory holding
+//! a complete run of the same config hash, seed and commit is reused as is; an unfinished one
+//! is resumed; anything else is moved aside to `DIR.stale-N` and a fresh run starts.
+//!
+//! While training, `DIR/progress` holds `"ENV_STEPS BUDGET"`, rewritten about once a second,
+//! and an indicatif bar with ETA is drawn on stderr unless `FINGER_NO_PROGRESS=1`.
+
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+use agents::Trainer;
+use anyhow::{Context, Result, bail, ensure};
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use serde::Serialize;
+use tracing::{info, warn};
+
+use crate::curve::{CurveRow, CurveWriter};
+use crate::experts::{checkpoint_path, read_checkpoint};
+use crate::registry::{self, Agent, Resolved, RunConfig};
+use crate::run::{EvalSummary, Manifest, RunDir, Status, current_commit, write_atomic};
+use crate::scripted::{self, Scripted};
+
+/// `experiments train`.
+#[derive(clap::Args, Debug, Default)]
+pub struct TrainArgs {
+    /// The agent to train (`pomdp-expert`, `mdp-expert`, ...).
+    #[arg(long)]
+    pub agent: Option<String>,
+    /// A JSON config read over the agent's defaults (unknown fields are refused).
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// The run's root seed.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Override the step budget (`run.env_steps`).
+    #[arg(long)]
+    pub steps: Option<u64>,
+    /// The run directory to create.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Continue the run in this directory from its latest checkpoint.
+    #[arg(long, conflicts_with_all = ["agent", "config", "out", "cache", "print_threads"])]
+    pub resume: Option<PathBuf>,
+    /// Reuse `--out` if it holds this run complete, resume it if unfinished, move anything
+    /// else aside to `DIR.stale-N`.
+    #[arg(long)]
+    pub cache: bool,
+    /// The expert run an imitation agent learns from.
+    #[arg(long)]
+    pub expert: Option<PathBuf>,
+    /// Print the number of OS threads the run would keep busy, and exit.
+    #[arg(long)]
+    pub print_threads: bool,
+}
+
+/// `experiments eval`.
+#[derive(clap::Args, Debug)]
+pub struct EvalArgs {
+    /// The run directory.
+    pub dir: PathBuf,
+    /// Evaluation episodes.
+    #[arg(long, default_value_t = 1000)]
+    pub episodes: u64,
+    /// Take the most likely action instead of sampling.
+    #[arg(long)]
+    pub greedy: bool,
+    /// Evaluation seed (default: the run's seed).
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Also play the scripted sweep and the straight full-information solution on the same
+    /// episodes, and print their figures beside the agent's.
+    #[arg(long)]
+    pub compare: bool,
+}
+
+/// The evaluation seed of a run: its root seed (evaluation episodes are derived from it in
+/// their own stream, apart from the training environments').
+pub fn eval_seed(run_seed: u64) -> u64 {
+    run_seed
+}
+
+fn read_config(path: Option<&Path>) -> Result<Option<String>> {
+    path.map(|p| std::fs::read_to_string(p).with_context(|| format!("reading config {}", p.display())))
+        .transpose()
+}
+
+/// Runs `experiments train`.
+pub fn train(args: &TrainArgs) -> Result<()> {
+    if let Some(dir) = &args.resume {
+        let run = RunDir::open(dir)?;
+        return resume(&run, args.steps, args.expert.as_deref());
+    }
+    let name = args.agent.as_deref().context("--agent is required (or --resume DIR)")?;
+    let agent = registry::find(name)?;
+    let text = read_config(args.config.as_deref())?;
+    let origin = args.config.as_ref().map_or("(defaults)".to_string(), |p| p.display().to_string());
+    let resolved = agent.resolve(text.as_deref(), &origin, args.steps)?;
+    if args.print_threads {
+        println!("{}", resolved.threads);
+        return Ok(());
+    }
+    let out = args.out.as_deref().context("--out DIR is required")?;
+    let expert = args.expert.as_deref().map(absolute).transpose()?;
+    if args.cache {
+        match cached(out, agent, args.seed, &resolved)? {
+            Cache::Complete(m) => {
+                let e = m.final_eval.as_ref();
+                println!(
+                    "{} is complete for this config, seed and commit (success {}); nothing to do",
+                    out.display(),
+                    e.map_or("?".to_string(), |e| format!("{:.3}", e.success_rate))
+                );
+                return Ok(());
+            }
+            Cache::Unfinished => {
+                info!(dir = %out.display(), "resuming the unfinished run");
+                return resume(&RunDir::open(out)?, None, expert.as_deref());
+            }
+            Cache::Fresh => {}
+        }
+    }
+    let run = RunDir::create(out, agent.name(), args.seed, &resolved.json)?;
+    if let Some(e) = &expert {
+        let mut m = run.manifest()?;
+        m.expert = Some(e.display().to_string());
+        run.write_manifest(&m)?;
+    }
+    execute(&run, agent, &resolved, args.seed, expert.as_deref(), false)
+}
+
+fn absolute(p: &Path) -> Result<PathBuf> {
+    std::fs::canonicalize(p).with_context(|| format!("expert directory {}", p.display()))
+}
+
+enum Cache {
+    Complete(Box<Manifest>),
+    Unfinished,
+    Fresh,
+}
+
+/// What `--cache` finds in `out`; moves anything that is not this run aside.
+fn cached(out: &Path, agent: &dyn Agent, seed: u64, resolved: &Resolved) -> Result<Cache> {
+    let occupied = out.is_dir() && std::fs::read_dir(out)?.next().is_some();
+    if !occupied {
+        return Ok(Cache::Fresh);
+    }
+    if let Ok(run) = RunDir::open(out) {
+        let m = run.manifest()?;
+        let same = m.agent == agent.name()
+            && m.seed == seed
+            && m.config_hash == resolved.hash()?
+            && m.commit == current_commit();
+        if same {
+            return Ok(match m.status {
+                Status::Complete => Cache::Complete(Box::new(m)),
+                Status::Running => Cache::Unfinished,
+            });
+        }
+    }
+    let mut n = 1;
+    let aside = loop {
+        let candidate = PathBuf::from(format!("{}.stale-{n}", out.display()));
+        if !candidate.exists() {
+            break candidate;
+        }
+        n += 1;
+    };
+    std::fs::rename(out, &aside).with_context(|| format!("moving {} aside", out.display()))?;
+    warn!(from = %out.display(), to = %aside.display(), "not this run: moved aside");
+    Ok(Cache::Fresh)
+}
+
+fn resume(run: &RunDir, steps: Option<u64>, expert: Option<&Path>) -> Result<()> {
+    let mut m = run.manifest()?;
+    let agent = registry::find(&m.agent)?;
+    let text = std::fs::read_to_string(run.path().join("config.json"))
+        .with_context(|| format!("reading {}/config.json", run.path().display()))?;
+    let origin = format!("{}/config.json", run.path().display());
+    let resolved = agent.resolve(Some(&text), &origin, steps)?;
+    let commit = current_commit();
+    if m.commit != commit {
+        warn!(started = %m.commit, now = %commit, "resuming a run started at another commit");
+    }
+    let hash = resolved.hash()?;
+    if hash != m.config_hash || m.status == Status::Complete && steps.is_some() {
+        // A new budget: record it, and the run is unfinished again.
+        write_atomic(
+            &run.path().join("config.json"),
+            serde_json::to_string_pretty(&resolved.json)?.as_bytes(),
+        )?;
+        m.config_hash = hash;
+        m.status = Status::Running;
+        m.final_eval = None;
+    }
+    let expert = match (expert, &m.expert) {
+        (Some(e), _) => Some(absolute(e)?),
+        (None, Some(e)) => Some(PathBuf::from(e)),
+        (None, None) => None,
+    };
+    m.expert = expert.as_ref().map(|e| e.display().to_string());
+    run.write_manifest(&m)?;
+    execute(run, agent, &resolved, m.seed, expert.as_deref(), true)
+}
+
+/// The progress file and bar.
+struct Progress {
+    bar: ProgressBar,
+    file: PathBuf,
+    budget: u64,
+    last_write: Option<Instant>,
+}
+
+impl Progress {
+    fn new(run: &RunDir, budget: u64, agent: &str) -> Progress {
+        let bar = if std::env::var("FINGER_NO_PROGRESS").is_ok_and(|v| v == "1") {
+            ProgressBar::hidden()
+        } else {
+            ProgressBar::with_draw_target(Some(budget), ProgressDrawTarget::stderr())
+        };
+        bar.set_style(
+            ProgressStyle::with_template(
+                "{prefix} [{bar:40}] {human_pos}/{human_len} steps, {per_sec}, elapsed {elapsed}, eta {eta}",
+            )
+            .unwrap_or_else(|_| ProgressStyle::default_bar())
+            .progress_chars("=> "),
+        );
+        bar.set_prefix(agent.to_string());
+        Progress { bar, file: run.path().join("progress"), budget, last_write: None }
+    }
+
+    fn update(&mut self, steps: u64) {
+        self.bar.set_position(steps.min(self.budget));
+        if self.last_write.is_none_or(|t| t.elapsed() >= Duration::from_secs(1)) {
+            self.write(steps);
+        }
+    }
+
+    fn write(&mut self, steps: u64) {
+        // The progress file is a display aid: failing to write it must not stop training.
+        if let Err(e) = write_atomic(&self.file, format!("{steps} {}\n", self.budget).as_bytes()) {
+            warn!("cannot write {}: {e:#}", self.file.display());
+        }
+        self.last_write = Some(Instant::now());
+    }
+}
+
+/// Counter in a checkpoint: training wall time so far, in milliseconds.
+const WALL_MS: &str = "run/wall_ms";
+
+fn save_checkpoint(run: &RunDir, trainer: &dyn Trainer, wall_s: f64, commit: &str) -> Result<()> {
+    let mut ck = trainer.checkpoint()?;
+    ck.manifest.commit = Some(commit.to_string());
+    ck.manifest.counters.insert(WALL_MS.into(), (wall_s * 1000.0) as u64);
+    std::fs::create_dir_all(run.checkpoint_dir())?;
+    write_atomic(&checkpoint_path(run), &ck.to_bytes()?)
+}
+
+/// What the evaluation points of one training session share.
+struct Session<'a> {
+    run: &'a RunDir,
+    commit: String,
+    names: Vec<String>,
+    started: Instant,
+    wall_before: f64,
+    eval_seed: u64,
+    progress: Progress,
+}
+
+impl Session<'_> {
+    fn wall(&self) -> f64 {
+        self.wall_before + self.started.elapsed().as_secs_f64()
+    }
+
+    /// Evaluates, appends the curve row, checkpoints and updates the manifest, in that order.
+    fn eval_row(
+        &mut self,
+        trainer: &mut dyn Trainer,
+        curve: &mut CurveWriter,
+        cfg: &RunConfig,
+    ) -> Result<()> {
+        let w = self.wall();
+        let e = trainer.evaluate(cfg.eval_episodes, self.eval_seed, cfg.eval_greedy)?;
+        let metrics = trainer.take_metrics();
+        let steps = trainer.env_steps();
+        curve.push(&CurveRow {
+            env_steps: steps,
+            wall_s: w,
+            eval_success: e.success_rate,
+            eval_mean_length: e.mean_length,
+            eval_episodes: e.episodes,
+            metrics: metrics.clone(),
+        })?;
+        let detail: Vec<String> =
+            self.names.iter().zip(&metrics).map(|(n, v)| format!("{n}={v:.4}")).collect();
+        self.progress.bar.suspend(|| {
+            info!(
+                env_steps = steps,
+                wall_s = format!("{w:.1}"),
+                success = e.success_rate,
+                mean_length = e.mean_length,
+                "eval {}",
+                detail.join(" ")
+            )
+        });
+        save_checkpoint(self.run, trainer, w, &self.commit)?;
+        let mut m = self.run.manifest()?;
+        m.env_steps = steps;
+        m.wall_s = w;
+        self.run.write_manifest(&m)?;
+        self.progress.write(steps);
+        Ok(())
+    }
+}
+
+fn execute(
+    run: &RunDir,
+    agent: &dyn Agent,
+    resolved: &Resolved,
+    seed: u64,
+    expert: Option<&Path>,
+    resuming: bool,
+) -> Result<()> {
+    let cfg = &resolved.run;
+    let mut trainer = agent.build(&resolved.json, seed, expert)?;
+    let names = trainer.metric_names();
+    let name_refs: Vec<&str> = names.iter().map(String::as_str).collect();
+    let commit = current_commit();
+    let has_checkpoint = checkpoint_path(run).is_file();
+    let (mut curve, wall_before) = if resuming && has_checkpoint {
+        let ck = read_checkpoint(run)?;
+        trainer.restore(&ck).with_context(|| format!("restoring {}", checkpoint_path(run).display()))?;
+        let wall = ck.manifest.counters.get(WALL_MS).copied().unwrap_or(0) as f64 / 1000.0;
+        info!(env_steps = trainer.env_steps(), "resumed from the checkpoint");
+        (CurveWriter::resume(&run.curve_path(), &name_refs, trainer.env_steps())?, wall)
+    } else {
+        (CurveWriter::create(&run.curve_path(), &name_refs)?, 0.0)
+    };
+    info!(
+        agent = agent.name(),
+        seed,
+        threads = resolved.threads,
+        budget = cfg.env_steps,
+        dir = %run.path().display(),
+        "training"
+    );
+    let mut session = Session {
+        run,
+        commit,
+        names,
+        started: Instant::now(),
+        wall_before,
+        eval_seed: eval_seed(seed),
+        progress: Progress::new(run, cfg.env_steps, agent.name()),
+    };
+    if !(resuming && has_checkpoint) {
+        // The row at step 0: the untrained policy, where every curve starts.
+        session.eval_row(trainer.as_mut(), &mut curve, cfg)?;
+    }
+    while trainer.env_steps() < cfg.env_steps {
+        let next =
+            (trainer.env_steps() / cfg.eval_every + 1).saturating_mul(cfg.eval_every).min(cfg.env_steps);
+        let t0 = Instant::now();
+        let s0 = trainer.env_steps();
+        let progress = &mut session.progress;
+        trainer.train_until(next, &mut |s| progress.update(s))?;
+        let rate = (trainer.env_steps() - s0) as f64 / t0.elapsed().as_secs_f64().max(1e-9);
+        let steps = trainer.env_steps();
+        progress.bar.suspend(|| info!(env_steps = steps, steps_per_s = format!("{rate:.0}"), "trained"));
+        session.eval_row(trainer.as_mut(), &mut curve, cfg)?;
+    }
+    let mut progress = session.progress;
+    let eval_seed = session.eval_seed;
+    let started = session.started;
+    let wall = |started: &Instant| wall_before + started.elapsed().as_secs_f64();
+    progress.write(trainer.env_steps());
+    progress.bar.finish_and_clear();
+    let w = wall(&started);
+    let e = trainer.evaluate(cfg.final_eval_episodes, eval_seed, cfg.eval_greedy)?;
+    let summary = EvalSummary {
+        agent: agent.name().to_string(),
+        success_rate: e.success_rate,
+        mean_length: e.mean_length,
+        episodes: e.episodes,
+        seed: eval_seed,
+        greedy: cfg.eval_greedy,
+    };
+    let mut m = run.manifest()?;
+    m.status = Status::Complete;
+    m.env_steps = trainer.env_steps();
+    m.wall_s = w;
+    m.final_eval = Some(summary.clone());
+    run.write_manifest(&m)?;
+    info!(
+        env_steps = m.env_steps,
+        wall_s = format!("{w:.1}"),
+        success = summary.success_rate,
+        mean_length = summary.mean_length,
+        "complete"
+    );
+    println!("{}", serde_json::to_string(&summary)?);
+    Ok(())
+}
+
+/// A scripted baseline's figures on the same episodes.
+#[derive(Clone, Debug, Serialize)]
+pub struct Baseline {
+    /// Success rate.
+    pub success_rate: f64,
+    /// Mean episode length.
+    pub mean_length: f64,
+}
+
+#[derive(Serialize)]
+struct EvalLine<'a> {
+    #[serde(flatten)]
+    summary: &'a EvalSummary,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    scripted_sweep: Option<Baseline>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    straight_full_information: Option<Baseline>,
+}
+
+/// Loads a run's trainer at its latest checkpoint.
+pub fn load_trainer(dir: &Path) -> Result<(RunDir, Manifest, Box<dyn Trainer>)> {
+    let run = RunDir::open(dir)?;
+    let m = run.manifest()?;
+    let agent = registry::find(&m.agent)?;
+    let text = std::fs::read_to_string(run.path().join("config.json"))
+        .with_context(|| format!("reading {}/config.json", run.path().display()))?;
+    let resolved = agent.resolve(Some(&text), &format!("{}/config.json", dir.display()), None)?;
+    let expert = m.expert.as_ref().map(PathBuf::from);
+    let mut trainer = agent.build(&resolved.json, m.seed, expert.as_deref())?;
+    if !checkpoint_path(&run).is_file() {
+        bail!("{} has no checkpoint yet", dir.display());
+    }
+    trainer.restore(&read_checkpoint(&run)?)?;
+    Ok((run, m, trainer))
+}
+
+/// Runs `experiments eval`: one JSON line on stdout.
+pub fn eval(args: &EvalArgs) -> Result<()> {
+    ensure!(args.episodes > 0, "--episodes must be at least 1");
+    let (_, m, mut trainer) = load_trainer(&args.dir)?;
+    let seed = args.seed.unwrap_or(eval_seed(m.seed));
+    let e = trainer.evaluate(args.episodes, seed, args.greedy)?;
+    let summary = EvalSummary {
+        agent: m.agent.clone(),
+        success_rate: e.success_rate,
+        mean_length: e.mean_length,
+        episodes: e.episodes,
+        seed,
+        greedy: args.greedy,
+    };
+    let baseline = |p| -> Result<Baseline> {
+        let s = scripted::evaluate(p, args.episodes, seed)?;
+        Ok(Baseline { success_rate: s.success_rate, mean_length: s.mean_length })
+    };
+    let line = EvalLine {
+        summary: &summary,
+        scripted_sweep: args.compare.then(|| baseline(Scripted::Sweep)).transpose()?,
+        straight_full_information: args.compare.then(|| baseline(Scripted::Straight)).transpose()?,
+    };
+    println!("{}", serde_json::to_string(&line)?);
+    Ok(())
+}
