@@ -319,6 +319,25 @@ fn build_figures(exe: &Path, out: &Path, preamble: &str) -> Result<()> {
     Ok(())
 }
 
+/// Fig. 4 from the seed-0 POMDP expert, when that run is in the list and complete.
+fn build_fig4(exe: &Path, out: &Path) -> Result<()> {
+    let expert = out.join("runs").join("pomdp-expert__seed0");
+    if !is_complete(&expert) {
+        println!("no complete {}: Fig. 4 skipped", expert.display());
+        return Ok(());
+    }
+    let status = Command::new(exe)
+        .arg("fig4")
+        .arg("--expert")
+        .arg(&expert)
+        .arg("--out")
+        .arg(out)
+        .status()
+        .context("running experiments fig4")?;
+    ensure!(status.success(), "experiments fig4 failed ({status})");
+    Ok(())
+}
+
 pub fn run(args: &ReproduceArgs) -> Result<()> {
     let started = Instant::now();
     let out = args
@@ -339,6 +358,7 @@ pub fn run(args: &ReproduceArgs) -> Result<()> {
             started.elapsed().as_secs_f64()
         );
         build_figures(&exe, &out, &preamble)?;
+        build_fig4(&exe, &out)?;
         println!("figures and tables in {}", out.display());
     }
     Ok(())
@@ -392,7 +412,8 @@ pub fn merge(args: &MergeArgs) -> Result<()> {
         &exe,
         &args.out,
         &format!("Merged by `cargo xtask merge-results` from {}.", sources.join(", ")),
-    )
+    )?;
+    build_fig4(&exe, &args.out)
 }
 
 #[cfg(test)]

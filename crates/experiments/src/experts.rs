@@ -37,9 +37,34 @@ pub enum BeliefInput {
     Full,
 }
 
+/// How the belief's values are scaled in the expert's input.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum BeliefScale {
+    /// The probabilities themselves (the authors' input).
+    Probability,
+    /// Each probability divided by the largest one.
+    // Deviation from paper: the authors feed the probabilities, which start at 1/494 and
+    // barely move a freshly initialised layer; divided by their maximum they are in [0, 1]
+    // from the first step. The map is invertible (the probabilities sum to 1), so no
+    // information is lost.
+    #[default]
+    Relative,
+}
+
+fn rescale(beliefs: &mut [f32], scale: BeliefScale) {
+    if scale == BeliefScale::Relative {
+        let max = beliefs.iter().copied().fold(0.0f32, f32::max);
+        if max > 0.0 {
+            let inv = 1.0 / max;
+            beliefs.iter_mut().for_each(|b| *b *= inv);
+        }
+    }
+}
+
 /// The compact belief features of a [`BeliefEnv`].
 #[derive(Clone, Copy, Debug, Default)]
-pub struct CompactBelief;
+pub struct CompactBelief(pub BeliefScale);
 
 impl Features<BeliefEnv> for CompactBelief {
     fn dim(&self, _env: &BeliefEnv) -> usize {
@@ -47,12 +72,13 @@ impl Features<BeliefEnv> for CompactBelief {
     }
     fn write(&self, env: &BeliefEnv, _obs: &FingerObs, out: &mut [f32]) {
         env.write_compact_input(out);
+        rescale(&mut out[2..], self.0);
     }
 }
 
 /// The authors' belief features (the [`Privileged`] features of a [`BeliefEnv`]).
 #[derive(Clone, Copy, Debug, Default)]
-pub struct FullBelief;
+pub struct FullBelief(pub BeliefScale);
 
 impl Features<BeliefEnv> for FullBelief {
     fn dim(&self, _env: &BeliefEnv) -> usize {
@@ -60,6 +86,7 @@ impl Features<BeliefEnv> for FullBelief {
     }
     fn write(&self, env: &BeliefEnv, _obs: &FingerObs, out: &mut [f32]) {
         env.write_privileged(out);
+        rescale(&mut out[2..], self.0);
     }
 }
 
@@ -71,13 +98,20 @@ pub struct PomdpExpertConfig {
     pub run: RunConfig,
     /// Which form of the belief the expert reads.
     pub belief_input: BeliefInput,
+    /// How the belief's values are scaled.
+    pub belief_scale: BeliefScale,
     /// A3C's hyperparameters.
     pub a3c: A3cConfig,
 }
 
 impl Default for PomdpExpertConfig {
     fn default() -> Self {
-        Self { run: RunConfig::default(), belief_input: BeliefInput::Compact, a3c: A3cConfig::default() }
+        Self {
+            run: RunConfig::default(),
+            belief_input: BeliefInput::Compact,
+            belief_scale: BeliefScale::Relative,
+            a3c: A3cConfig::default(),
+        }
     }
 }
 
@@ -125,9 +159,11 @@ fn build_pomdp(c: &PomdpExpertConfig, seed: u64, _expert: Option<&Path>) -> Resu
     let make = Box::new(BeliefEnv::new);
     Ok(match c.belief_input {
         BeliefInput::Compact => {
-            Box::new(A3c::new(c.a3c.clone(), c.run.env_steps, seed, make, CompactBelief)?)
+            Box::new(A3c::new(c.a3c.clone(), c.run.env_steps, seed, make, CompactBelief(c.belief_scale))?)
         }
-        BeliefInput::Full => Box::new(A3c::new(c.a3c.clone(), c.run.env_steps, seed, make, FullBelief)?),
+        BeliefInput::Full => {
+            Box::new(A3c::new(c.a3c.clone(), c.run.env_steps, seed, make, FullBelief(c.belief_scale))?)
+        }
     })
 }
 
@@ -156,9 +192,9 @@ pub static MDP_EXPERT: Typed<MdpExpertConfig> = Typed {
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum ExpertInput {
     /// The compact belief (496 values).
-    CompactBelief,
+    CompactBelief(BeliefScale),
     /// The authors' belief input (1,683 values).
-    FullBelief,
+    FullBelief(BeliefScale),
     /// The full state (4 values).
     State,
 }
@@ -167,8 +203,8 @@ impl ExpertInput {
     /// Length of the features.
     pub fn dim(self) -> usize {
         match self {
-            ExpertInput::CompactBelief => COMPACT_INPUT_DIM,
-            ExpertInput::FullBelief => EXPERT_INPUT_DIM,
+            ExpertInput::CompactBelief(_) => COMPACT_INPUT_DIM,
+            ExpertInput::FullBelief(_) => EXPERT_INPUT_DIM,
             ExpertInput::State => STATE_DIM,
         }
     }
@@ -208,8 +244,8 @@ impl LoadedExpert {
             "pomdp-expert" => {
                 let c: PomdpExpertConfig = run.config()?;
                 let input = match c.belief_input {
-                    BeliefInput::Compact => ExpertInput::CompactBelief,
-                    BeliefInput::Full => ExpertInput::FullBelief,
+                    BeliefInput::Compact => ExpertInput::CompactBelief(c.belief_scale),
+                    BeliefInput::Full => ExpertInput::FullBelief(c.belief_scale),
                 };
                 (input, c.a3c)
             }
@@ -229,9 +265,10 @@ impl LoadedExpert {
     /// Writes the expert's input for the state `env` is in (the belief, or the true state of
     /// its simulator).
     pub fn write_features(&self, env: &BeliefEnv, out: &mut [f32]) {
+        let obs = env.sim().obs();
         match self.input {
-            ExpertInput::CompactBelief => env.write_compact_input(out),
-            ExpertInput::FullBelief => env.write_privileged(out),
+            ExpertInput::CompactBelief(scale) => CompactBelief(scale).write(env, &obs, out),
+            ExpertInput::FullBelief(scale) => FullBelief(scale).write(env, &obs, out),
             ExpertInput::State => env.sim().write_privileged(out),
         }
     }

@@ -46,7 +46,9 @@ fn main() -> Result<()> {
     // Logs go to stderr, so that stdout carries only results (`eval`'s JSON line).
     let filter = tracing_subscriber::EnvFilter::try_from_default_env()
         .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
-    tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).init();
+    // Colours only on a terminal: log files (xtask's run logs) stay plain text.
+    let ansi = std::io::IsTerminal::is_terminal(&std::io::stderr());
+    tracing_subscriber::fmt().with_env_filter(filter).with_ansi(ansi).with_writer(std::io::stderr).init();
     match Cli::parse().command {
         Command::Train(args) => experiments::train::train(&args),
         Command::Eval(args) => experiments::train::eval(&args),
