@@ -66,6 +66,9 @@ pub struct A3cConfig {
     pub rmsprop_eps: f32,
     /// Entropy bonus coefficient. Source: the authors' code, Mnih et al. (0.01).
     pub entropy_coef: f32,
+    /// Anneal the entropy coefficient linearly to 0 over the run's step budget (false: the
+    /// authors' code and Mnih et al. keep it constant).
+    pub entropy_anneal: bool,
     /// Value-loss coefficient. Source: the authors' code (0.5).
     pub value_coef: f32,
     /// Gradient-norm clip. Source: the authors' code (0.5).
@@ -88,6 +91,7 @@ impl Default for A3cConfig {
             rmsprop_alpha: 0.99,
             rmsprop_eps: 1e-5,
             entropy_coef: 0.01,
+            entropy_anneal: false,
             value_coef: 0.5,
             max_grad_norm: 0.5,
             hidden: vec![256, 256],
@@ -142,8 +146,21 @@ impl A3cConfig {
         RmsPropConfig { lr: self.lr, alpha: self.rmsprop_alpha, eps: self.rmsprop_eps }
     }
 
-    fn coefs(&self) -> A2cCoefs {
-        A2cCoefs { value: self.value_coef, entropy: self.entropy_coef }
+    /// The fraction of the schedule left after `steps` of a `budget` (1 at the start, 0 at
+    /// the end), for the linear annealing of the learning rate and the entropy bonus.
+    pub fn schedule_left(steps: u64, budget: u64) -> f32 {
+        (1.0 - steps.min(budget) as f64 / budget.max(1) as f64) as f32
+    }
+
+    /// The loss coefficients after `steps` of a `budget`.
+    pub fn coefs_at(&self, steps: u64, budget: u64) -> A2cCoefs {
+        let left = if self.entropy_anneal { Self::schedule_left(steps, budget) } else { 1.0 };
+        A2cCoefs { value: self.value_coef, entropy: self.entropy_coef * left }
+    }
+
+    /// The learning rate after `steps` of a `budget`.
+    pub fn lr_at(&self, steps: u64, budget: u64) -> f32 {
+        if self.lr_anneal { self.lr * Self::schedule_left(steps, budget) } else { self.lr }
     }
 }
 
@@ -152,7 +169,7 @@ impl A3cConfig {
 pub const PREFIX: &str = "a3c";
 
 /// The metric names of [`A3c`], in [`Trainer::take_metrics`] order.
-pub const METRICS: [&str; 9] = [
+pub const METRICS: [&str; 10] = [
     "losses/policy",
     "losses/value",
     "losses/entropy",
@@ -162,6 +179,7 @@ pub const METRICS: [&str; 9] = [
     "charts/train_episodes",
     "charts/updates",
     "charts/learning_rate",
+    "charts/entropy_coef",
 ];
 
 /// Sums over updates and episodes, merged across workers at `train_until`'s return.
@@ -214,7 +232,7 @@ struct Common<'a> {
     max_active: &'a AtomicUsize,
     last_pusher: &'a AtomicUsize,
     switches: &'a AtomicU64,
-    lr_schedule: Option<(f32, u64)>,
+    budget: u64,
     main: std::thread::Thread,
 }
 
@@ -394,23 +412,20 @@ impl<E: Env> Worker<E> {
     /// which are then pulled back.
     fn update(&mut self, config: &A3cConfig, c: &Common<'_>, steps_now: u64) -> Result<()> {
         let rows = self.actions.len();
-        let stats = self.net.a2c_loss_and_grad(&self.obs, rows, &self.actions, &self.returns, config.coefs());
+        // The step count that ends this rollout sets both schedules (constant unless annealed).
+        let coefs = config.coefs_at(steps_now, c.budget);
+        let lr = config.lr_at(steps_now, c.budget);
+        let stats = self.net.a2c_loss_and_grad(&self.obs, rows, &self.actions, &self.returns, coefs);
         if !stats.loss.is_finite() {
             return Err(AgentsError::Diverged {
                 what: format!("worker {}: the loss is {}", self.index, stats.loss),
             });
         }
         let (norm, coef) = clip_coefficient(&[self.net.net().grads()], config.max_grad_norm);
-        let lr = c.lr_schedule.map(|(lr0, total)| {
-            let left = 1.0 - (steps_now.min(total) as f64 / total.max(1) as f64);
-            (f64::from(lr0) * left) as f32
-        });
         let index = self.index;
         let (params, grads) = self.net.net_mut().params_and_grads();
         c.shared.with(|s| {
-            if let Some(lr) = lr {
-                s.optimizer.set_learning_rate(lr);
-            }
+            s.optimizer.set_learning_rate(lr);
             s.optimizer.step_scaled(&mut s.params, grads, coef);
             s.updates += 1;
             params.copy_from(&s.params);
@@ -465,7 +480,8 @@ where
 {
     /// A fresh run: the network initialised from `seed::rng(root, &[INIT])`, worker `w`'s
     /// environments seeded below `derive(root, &[ENV, w])` and its actions drawn from
-    /// `rng(root, &[ACT, w])`. `budget` is the run's total step budget (for `lr_anneal`).
+    /// `rng(root, &[ACT, w])`. `budget` is the run's total step budget (for `lr_anneal` and
+    /// `entropy_anneal`).
     pub fn new(
         config: A3cConfig,
         budget: u64,
@@ -601,7 +617,7 @@ where
             max_active: &max_active,
             last_pusher: &last_pusher,
             switches: &switches,
-            lr_schedule: self.config.lr_anneal.then_some((self.config.lr, self.budget)),
+            budget: self.budget,
             main: std::thread::current(),
         };
         let config = &self.config;
@@ -674,6 +690,7 @@ where
             s.episodes as f64,
             s.updates as f64,
             f64::from(lr),
+            f64::from(self.config.coefs_at(self.env_steps, self.budget).entropy),
         ]
     }
 

@@ -76,6 +76,8 @@ pub struct EvalStats {
     pub successes: u64,
     /// `successes / episodes`.
     pub success_rate: f64,
+    /// Episodes cut off by the time limit.
+    pub truncations: u64,
     /// Mean episode length in steps.
     pub mean_length: f64,
     /// Mean undiscounted return.
@@ -144,7 +146,8 @@ pub struct EvalBatch<'a, E: Env> {
 ///
 /// Rows of finished episodes are refilled with the next episode; once none is left they are
 /// dropped, so the batch shrinks at the end. The statistics are sums of integers and of each
-/// episode's own return, so they do not depend on `width`.
+/// episode's own return, so they do not depend on `width` (the mean return up to the order
+/// of a floating-point sum).
 pub fn evaluate_batched<E: Env>(
     make_env: &dyn Fn() -> E,
     episodes: u64,
@@ -172,7 +175,7 @@ pub fn evaluate_batched<E: Env>(
         lengths.push(0u64);
         next += 1;
     }
-    let (mut successes, mut total_len, mut total_ret) = (0u64, 0u64, 0.0f64);
+    let (mut successes, mut truncations, mut total_len, mut total_ret) = (0u64, 0u64, 0u64, 0.0f64);
     let mut actions = vec![0usize; envs.len()];
     while !envs.is_empty() {
         let rows = envs.len();
@@ -193,6 +196,7 @@ pub fn evaluate_batched<E: Env>(
                 continue;
             }
             successes += u64::from(step.terminated && returns[j] > 0.0);
+            truncations += u64::from(step.truncated);
             total_len += lengths[j];
             total_ret += returns[j];
             if next < episodes {
@@ -221,6 +225,7 @@ pub fn evaluate_batched<E: Env>(
         episodes,
         successes,
         success_rate: successes as f64 / n,
+        truncations,
         mean_length: total_len as f64 / n,
         mean_return: total_ret / n,
     })

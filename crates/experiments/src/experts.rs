@@ -2,11 +2,15 @@
 //! - `pomdp-expert` on the exact belief, `[θ/2, x_c/40, b]` ([`BeliefEnv`]);
 //! - `mdp-expert` on the full state, `[θ/2, x_c/40, x_l/40, x_r/40]` ([`FingerEnv`]).
 //!
-//! The POMDP expert reads the belief in its lossless compact form by default (496 values:
-//! the 494 bump pairs that can ever carry mass, instead of the 1,681 cells of the grid);
-//! `"belief_input": "full"` gives it the authors' 1,683-value input. The two carry the same
-//! information at every step the expert acts on, so the choice changes speed (the first
-//! layer is 3.4 times smaller) and the initialisation, not what the expert can learn.
+//! The config defaults give the authors' experts: the POMDP expert reads the belief's
+//! probabilities and `θ/2, x_c/40`, in the lossless compact form (496 values: the 494 bump
+//! pairs that can ever carry mass, instead of the 1,681 cells of the grid, which only makes
+//! the first layer 3.4 times smaller; `"belief_input": "full"` gives the 1,683-value input).
+//! The validated recipe (`configs/full/pomdp-expert.json`) changes how the same information
+//! is presented, each change a `Deviation from paper` below and measured in
+//! `docs/results/experts.md`: the belief relative to its largest value ([`BeliefScale`]),
+//! one-hot `θ` and `x_c` ([`ObsEncoding`]), and the belief's marginals of each bump's offset
+//! from the cart ([`BeliefFeatures::cart_offsets`]).
 //!
 //! [`LoadedExpert`] is the way back from a finished run to a policy (Fig. 4, DAgger).
 
@@ -18,7 +22,7 @@ use agents::trainer::{Features, PrivilegedFeatures, Trainer};
 use agents::{Checkpoint, MlpActorCritic, MlpShape, policy};
 use anyhow::{Context, Result, bail};
 use belief::{BeliefEnv, COMPACT_INPUT_DIM, EXPERT_INPUT_DIM};
-use finger_sim::{FingerEnv, FingerObs, N_ACTIONS, STATE_DIM};
+use finger_sim::{FingerEnv, FingerObs, GRID, N_ACTIONS, STATE_DIM};
 use rand_pcg::Pcg64;
 use rl_core::Privileged;
 use serde::{Deserialize, Serialize};
@@ -42,13 +46,13 @@ pub enum BeliefInput {
 #[serde(rename_all = "snake_case")]
 pub enum BeliefScale {
     /// The probabilities themselves (the authors' input).
+    #[default]
     Probability,
     /// Each probability divided by the largest one.
     // Deviation from paper: the authors feed the probabilities, which start at 1/494 and
     // barely move a freshly initialised layer; divided by their maximum they are in [0, 1]
     // from the first step. The map is invertible (the probabilities sum to 1), so no
     // information is lost.
-    #[default]
     Relative,
 }
 
@@ -62,35 +66,111 @@ fn rescale(beliefs: &mut [f32], scale: BeliefScale) {
     }
 }
 
-/// The compact belief features of a [`BeliefEnv`].
-#[derive(Clone, Copy, Debug, Default)]
-pub struct CompactBelief(pub BeliefScale);
+/// How the observed `(θ, x_c)` part of the expert's input is encoded.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ObsEncoding {
+    /// `[θ/2, x_c/40]`, the authors' two numbers.
+    #[default]
+    Scaled,
+    /// θ one-hot (3) and `x_c` one-hot (41).
+    // Deviation from paper: the authors feed `θ/2, x_c/40`. One-hot codes let a hidden unit
+    // gate on one cart position, which a decision such as "the right bump is next to me"
+    // (a product of the position and the belief) needs; they carry the same information.
+    OneHot,
+}
 
-impl Features<BeliefEnv> for CompactBelief {
-    fn dim(&self, _env: &BeliefEnv) -> usize {
-        COMPACT_INPUT_DIM
+/// Offsets `x − x_c` of a bump from the cart: `-40..=40`.
+pub const N_OFFSETS: usize = 2 * GRID - 1;
+
+/// The POMDP expert's input: the observation and the belief, in the configured forms.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct BeliefFeatures {
+    /// Compact (494 legal pairs) or full (41 × 41) belief.
+    pub input: BeliefInput,
+    /// Probabilities or relative to the largest.
+    pub scale: BeliefScale,
+    /// How `(θ, x_c)` is encoded.
+    pub obs: ObsEncoding,
+    /// Append the belief's marginal of each bump's offset from the cart (2 × 81 values).
+    pub cart_offsets: bool,
+}
+
+impl BeliefFeatures {
+    /// Length of the input.
+    pub fn len(&self) -> usize {
+        let belief = match self.input {
+            BeliefInput::Compact => COMPACT_INPUT_DIM - 2,
+            BeliefInput::Full => EXPERT_INPUT_DIM - 2,
+        };
+        belief
+            + match self.obs {
+                ObsEncoding::Scaled => 2,
+                ObsEncoding::OneHot => 3 + GRID,
+            }
+            + if self.cart_offsets { 2 * N_OFFSETS } else { 0 }
     }
-    fn write(&self, env: &BeliefEnv, _obs: &FingerObs, out: &mut [f32]) {
-        env.write_compact_input(out);
-        rescale(&mut out[2..], self.0);
+
+    /// Never empty (the observation alone has two values).
+    pub fn is_empty(&self) -> bool {
+        false
+    }
+
+    /// Writes the input for the state `env` is in.
+    ///
+    /// # Panics
+    /// If `out.len() != self.len()`.
+    pub fn write_into(&self, env: &BeliefEnv, out: &mut [f32]) {
+        assert_eq!(out.len(), self.len(), "the POMDP expert's input has {} values", self.len());
+        // The belief writers put `[θ/2, x_c/40]` first; with one-hot codes they write into the
+        // tail and the head is overwritten.
+        let head = match self.obs {
+            ObsEncoding::Scaled => 0,
+            ObsEncoding::OneHot => 3 + GRID - 2,
+        };
+        let (main, offsets) =
+            out.split_at_mut(self.len() - if self.cart_offsets { 2 * N_OFFSETS } else { 0 });
+        match self.input {
+            BeliefInput::Compact => env.write_compact_input(&mut main[head..]),
+            BeliefInput::Full => env.write_privileged(&mut main[head..]),
+        }
+        rescale(&mut main[head + 2..], self.scale);
+        if self.cart_offsets {
+            // Deviation from paper: the same belief seen from the cart, P(x_l − x_c = k) and
+            // P(x_r − x_c = k): "the right bump is next to me" becomes one input instead of a
+            // product of the cart position and 494 cells that a network must learn per
+            // position. These are sums of the belief's own probabilities.
+            offsets.fill(0.0);
+            let cart = i32::from(env.sim().obs().cart);
+            let base = GRID as i32 - 1;
+            for (pair, p) in env.belief().support() {
+                let l = (i32::from(pair.left) - cart + base) as usize;
+                let r = (i32::from(pair.right) - cart + base) as usize;
+                offsets[l] += p as f32;
+                offsets[N_OFFSETS + r] += p as f32;
+            }
+        }
+        let out = main;
+        if self.obs == ObsEncoding::OneHot {
+            let obs = env.sim().obs();
+            out[..3 + GRID].fill(0.0);
+            out[obs.theta.index()] = 1.0;
+            out[3 + usize::from(obs.cart)] = 1.0;
+        }
     }
 }
 
-/// The authors' belief features (the [`Privileged`] features of a [`BeliefEnv`]).
-#[derive(Clone, Copy, Debug, Default)]
-pub struct FullBelief(pub BeliefScale);
-
-impl Features<BeliefEnv> for FullBelief {
+impl Features<BeliefEnv> for BeliefFeatures {
     fn dim(&self, _env: &BeliefEnv) -> usize {
-        EXPERT_INPUT_DIM
+        self.len()
     }
     fn write(&self, env: &BeliefEnv, _obs: &FingerObs, out: &mut [f32]) {
-        env.write_privileged(out);
-        rescale(&mut out[2..], self.0);
+        self.write_into(env, out);
     }
 }
 
-/// The config of `pomdp-expert`.
+/// The config of `pomdp-expert`. The defaults are the authors' input and A3C's defaults;
+/// `configs/full/pomdp-expert.json` is the validated recipe.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct PomdpExpertConfig {
@@ -100,6 +180,10 @@ pub struct PomdpExpertConfig {
     pub belief_input: BeliefInput,
     /// How the belief's values are scaled.
     pub belief_scale: BeliefScale,
+    /// How the observed `(θ, x_c)` is encoded.
+    pub obs_encoding: ObsEncoding,
+    /// Append the belief's marginals of each bump's offset from the cart.
+    pub cart_offsets: bool,
     /// A3C's hyperparameters.
     pub a3c: A3cConfig,
 }
@@ -109,7 +193,9 @@ impl Default for PomdpExpertConfig {
         Self {
             run: RunConfig::default(),
             belief_input: BeliefInput::Compact,
-            belief_scale: BeliefScale::Relative,
+            belief_scale: BeliefScale::Probability,
+            obs_encoding: ObsEncoding::Scaled,
+            cart_offsets: false,
             a3c: A3cConfig::default(),
         }
     }
@@ -155,16 +241,21 @@ impl AgentConfig for MdpExpertConfig {
     }
 }
 
+impl PomdpExpertConfig {
+    /// The expert's input features.
+    pub fn features(&self) -> BeliefFeatures {
+        BeliefFeatures {
+            input: self.belief_input,
+            scale: self.belief_scale,
+            obs: self.obs_encoding,
+            cart_offsets: self.cart_offsets,
+        }
+    }
+}
+
 fn build_pomdp(c: &PomdpExpertConfig, seed: u64, _expert: Option<&Path>) -> Result<Box<dyn Trainer>> {
     let make = Box::new(BeliefEnv::new);
-    Ok(match c.belief_input {
-        BeliefInput::Compact => {
-            Box::new(A3c::new(c.a3c.clone(), c.run.env_steps, seed, make, CompactBelief(c.belief_scale))?)
-        }
-        BeliefInput::Full => {
-            Box::new(A3c::new(c.a3c.clone(), c.run.env_steps, seed, make, FullBelief(c.belief_scale))?)
-        }
-    })
+    Ok(Box::new(A3c::new(c.a3c.clone(), c.run.env_steps, seed, make, c.features())?))
 }
 
 fn build_mdp(c: &MdpExpertConfig, seed: u64, _expert: Option<&Path>) -> Result<Box<dyn Trainer>> {
@@ -191,11 +282,9 @@ pub static MDP_EXPERT: Typed<MdpExpertConfig> = Typed {
 /// What a loaded expert reads.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum ExpertInput {
-    /// The compact belief (496 values).
-    CompactBelief(BeliefScale),
-    /// The authors' belief input (1,683 values).
-    FullBelief(BeliefScale),
-    /// The full state (4 values).
+    /// The belief (the POMDP expert).
+    Belief(BeliefFeatures),
+    /// The full state (4 values; the MDP expert).
     State,
 }
 
@@ -203,8 +292,7 @@ impl ExpertInput {
     /// Length of the features.
     pub fn dim(self) -> usize {
         match self {
-            ExpertInput::CompactBelief(_) => COMPACT_INPUT_DIM,
-            ExpertInput::FullBelief(_) => EXPERT_INPUT_DIM,
+            ExpertInput::Belief(f) => f.len(),
             ExpertInput::State => STATE_DIM,
         }
     }
@@ -243,11 +331,7 @@ impl LoadedExpert {
         let (input, a3c) = match manifest.agent.as_str() {
             "pomdp-expert" => {
                 let c: PomdpExpertConfig = run.config()?;
-                let input = match c.belief_input {
-                    BeliefInput::Compact => ExpertInput::CompactBelief(c.belief_scale),
-                    BeliefInput::Full => ExpertInput::FullBelief(c.belief_scale),
-                };
-                (input, c.a3c)
+                (ExpertInput::Belief(c.features()), c.a3c)
             }
             "mdp-expert" => (ExpertInput::State, run.config::<MdpExpertConfig>()?.a3c),
             other => bail!("{} holds a {other} run, not an expert", dir.display()),
@@ -265,10 +349,8 @@ impl LoadedExpert {
     /// Writes the expert's input for the state `env` is in (the belief, or the true state of
     /// its simulator).
     pub fn write_features(&self, env: &BeliefEnv, out: &mut [f32]) {
-        let obs = env.sim().obs();
         match self.input {
-            ExpertInput::CompactBelief(scale) => CompactBelief(scale).write(env, &obs, out),
-            ExpertInput::FullBelief(scale) => FullBelief(scale).write(env, &obs, out),
+            ExpertInput::Belief(f) => f.write_into(env, out),
             ExpertInput::State => env.sim().write_privileged(out),
         }
     }
@@ -290,5 +372,93 @@ impl LoadedExpert {
         let logits = self.logits(env);
         let a = if greedy { policy::argmax(&logits) } else { policy::sample(&logits, rng) };
         a.context("the expert's logits are not finite")
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use finger_sim::Action;
+    use rl_core::Env;
+
+    #[test]
+    fn belief_features_are_the_belief_rescaled_and_the_observation_encoded() {
+        let mut env = BeliefEnv::new();
+        env.reset(Some(5)).unwrap();
+        for a in [Action::RightSoft, Action::RightSoft, Action::LeftSoft] {
+            env.step_action(a).unwrap();
+        }
+        let mut compact = vec![0.0; COMPACT_INPUT_DIM];
+        env.write_compact_input(&mut compact);
+        let obs = env.sim().obs();
+        let cases = [
+            (BeliefScale::Probability, ObsEncoding::Scaled),
+            (BeliefScale::Relative, ObsEncoding::Scaled),
+            (BeliefScale::Relative, ObsEncoding::OneHot),
+        ];
+        for (scale, enc) in cases {
+            let f = BeliefFeatures { input: BeliefInput::Compact, scale, obs: enc, cart_offsets: false };
+            let mut x = vec![f32::NAN; f.len()];
+            f.write_into(&env, &mut x);
+            let (head, belief) = x.split_at(f.len() - (COMPACT_INPUT_DIM - 2));
+            match enc {
+                ObsEncoding::Scaled => assert_eq!(head, &compact[..2]),
+                ObsEncoding::OneHot => {
+                    assert_eq!(head.len(), 44);
+                    assert_eq!(head.iter().sum::<f32>(), 2.0);
+                    assert_eq!(head[obs.theta.index()], 1.0);
+                    assert_eq!(head[3 + usize::from(obs.cart)], 1.0);
+                }
+            }
+            let max = compact[2..].iter().copied().fold(0.0f32, f32::max);
+            let k = if scale == BeliefScale::Relative { 1.0 / max } else { 1.0 };
+            for (got, p) in belief.iter().zip(&compact[2..]) {
+                assert!((got - p * k).abs() <= 1e-6 * k, "{got} vs {p} x {k}");
+            }
+        }
+        let full = BeliefFeatures {
+            input: BeliefInput::Full,
+            scale: BeliefScale::Probability,
+            obs: ObsEncoding::Scaled,
+        };
+        let mut x = vec![0.0; full.len()];
+        full.write_into(&env, &mut x);
+        let mut want = vec![0.0; EXPERT_INPUT_DIM];
+        env.write_privileged(&mut want);
+        assert_eq!(x, want);
+    }
+
+    #[test]
+    fn cart_offsets_are_the_bump_marginals_seen_from_the_cart() {
+        let mut env = BeliefEnv::new();
+        env.reset(Some(11)).unwrap();
+        env.step_action(Action::RightSoft).unwrap();
+        let f = BeliefFeatures {
+            input: BeliefInput::Compact,
+            scale: BeliefScale::Relative,
+            obs: ObsEncoding::OneHot,
+            cart_offsets: true,
+        };
+        let mut x = vec![f32::NAN; f.len()];
+        f.write_into(&env, &mut x);
+        assert_eq!(f.len(), 44 + 494 + 162);
+        let offsets = &x[44 + 494..];
+        let (left, right) = offsets.split_at(N_OFFSETS);
+        assert!((left.iter().sum::<f32>() - 1.0).abs() < 1e-5);
+        assert!((right.iter().sum::<f32>() - 1.0).abs() < 1e-5);
+        let cart = i32::from(env.sim().obs().cart);
+        for k in -40..=40i32 {
+            let idx = (k + 40) as usize;
+            let want_l: f64 =
+                env.belief().support().filter(|(p, _)| i32::from(p.left) - cart == k).map(|(_, p)| p).sum();
+            let want_r: f64 =
+                env.belief().support().filter(|(p, _)| i32::from(p.right) - cart == k).map(|(_, p)| p).sum();
+            assert!((f64::from(left[idx]) - want_l).abs() < 1e-6, "left offset {k}");
+            assert!((f64::from(right[idx]) - want_r).abs() < 1e-6, "right offset {k}");
+        }
+        // The cart is never on a bump at a Zero angle: no mass at offset 0 after a free step.
+        if env.sim().obs().theta == finger_sim::Theta::Zero {
+            assert_eq!((left[40], right[40]), (0.0, 0.0));
+        }
     }
 }

@@ -118,7 +118,7 @@ struct Record {
 pub fn run(args: &Fig4Args) -> Result<()> {
     let mut expert = LoadedExpert::load(&args.expert)?;
     ensure!(
-        matches!(expert.input, ExpertInput::CompactBelief(_) | ExpertInput::FullBelief(_)),
+        matches!(expert.input, ExpertInput::Belief(_)),
         "{} is a {} run: Fig. 4 needs the POMDP expert",
         args.expert.display(),
         expert.agent

@@ -182,6 +182,10 @@ fn cached(out: &Path, agent: &dyn Agent, seed: u64, resolved: &Resolved) -> Resu
 
 fn resume(run: &RunDir, steps: Option<u64>, expert: Option<&Path>) -> Result<()> {
     let mut m = run.manifest()?;
+    if m.status == Status::Complete && steps.is_none() {
+        println!("{} is complete; pass --steps N to train it further", run.path().display());
+        return Ok(());
+    }
     let agent = registry::find(&m.agent)?;
     let text = std::fs::read_to_string(run.path().join("config.json"))
         .with_context(|| format!("reading {}/config.json", run.path().display()))?;
@@ -192,7 +196,7 @@ fn resume(run: &RunDir, steps: Option<u64>, expert: Option<&Path>) -> Result<()>
         warn!(started = %m.commit, now = %commit, "resuming a run started at another commit");
     }
     let hash = resolved.hash()?;
-    if hash != m.config_hash || m.status == Status::Complete && steps.is_some() {
+    if hash != m.config_hash || m.status == Status::Complete {
         // A new budget: record it, and the run is unfinished again.
         write_atomic(
             &run.path().join("config.json"),
@@ -308,6 +312,7 @@ impl Session<'_> {
                 wall_s = format!("{w:.1}"),
                 success = e.success_rate,
                 mean_length = e.mean_length,
+                truncations = e.truncations,
                 "eval {}",
                 detail.join(" ")
             )
@@ -424,6 +429,8 @@ pub struct Baseline {
 struct EvalLine<'a> {
     #[serde(flatten)]
     summary: &'a EvalSummary,
+    /// Episodes cut off by the time limit (the other failures pushed a wrong bump).
+    truncations: u64,
     #[serde(skip_serializing_if = "Option::is_none")]
     scripted_sweep: Option<Baseline>,
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -467,6 +474,7 @@ pub fn eval(args: &EvalArgs) -> Result<()> {
     };
     let line = EvalLine {
         summary: &summary,
+        truncations: e.truncations,
         scripted_sweep: args.compare.then(|| baseline(Scripted::Sweep)).transpose()?,
         straight_full_information: args.compare.then(|| baseline(Scripted::Straight)).transpose()?,
     };
