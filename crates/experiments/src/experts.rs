@@ -420,6 +420,7 @@ mod tests {
             input: BeliefInput::Full,
             scale: BeliefScale::Probability,
             obs: ObsEncoding::Scaled,
+            cart_offsets: false,
         };
         let mut x = vec![0.0; full.len()];
         full.write_into(&env, &mut x);
