@@ -184,7 +184,8 @@ pub fn run(args: &Fig4Args) -> Result<()> {
         .collect();
     std::fs::create_dir_all(&args.out)?;
     let title = format!(
-        "POMDP expert's belief along one episode (start at cart {start_cart}, bumps at {} and {}; {} steps)",
+        "POMDP expert (greedy), evaluation episode {} of seed {seed}: cart starts at {start_cart}, bumps at x_l = {}, x_r = {}; pushed x_r after {} steps",
+        ep.index,
         ep.bumps.0,
         ep.bumps.1,
         ep.moments.len() - 1

@@ -267,7 +267,7 @@ fn draw_colour_bar<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>) -> Result<
         .margin_bottom(55)
         .margin_right(40)
         .y_label_area_size(55)
-        .caption("probability", ("sans-serif", 16))
+        .caption("probability (log)", ("sans-serif", 16))
         .build_cartesian_2d(0.0..1.0, LOG_MIN..0.0)
         .map_err(err)?;
     chart
@@ -306,7 +306,7 @@ fn draw_fig4<DB: DrawingBackend>(
         draw_panel(area, panel)?;
     }
     draw_colour_bar(&bar_area)?;
-    let legend = "red circle: true bumps   dashed: cart position   white: ruled out   grey: never legal";
+    let legend = "red circle: true bumps   dashed: cart position (on both axes)   white: ruled out   grey: never legal";
     legend_area.draw(&Text::new(legend, (60, 8), ("sans-serif", 18))).map_err(err)?;
     root.present().map_err(err)?;
     Ok(())
