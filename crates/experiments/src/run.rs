@@ -148,12 +148,17 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
 /// The commit of the working tree: `git rev-parse HEAD`, with `-dirty` when tracked files
 /// differ from it, or `unknown` outside a git checkout. `FINGER_COMMIT` overrides it (for
 /// builds from a source archive).
+///
+/// Git runs in the source tree the binary was built from, not in the current directory, so
+/// that a run started from elsewhere still records the code that made it.
 pub fn current_commit() -> String {
     if let Ok(c) = std::env::var("FINGER_COMMIT") {
         return c;
     }
     let git = |args: &[&str]| {
         Command::new("git")
+            .arg("-C")
+            .arg(env!("CARGO_MANIFEST_DIR"))
             .args(args)
             .output()
             .ok()
