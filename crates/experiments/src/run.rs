@@ -58,6 +58,9 @@ pub struct Manifest {
     pub wall_s: f64,
     /// The final evaluation, once complete.
     pub final_eval: Option<EvalSummary>,
+    /// The expert run an imitation agent learned from (`--expert`), if any.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub expert: Option<String>,
 }
 
 /// A run directory.
@@ -88,6 +91,7 @@ impl RunDir {
             env_steps: 0,
             wall_s: 0.0,
             final_eval: None,
+            expert: None,
         })?;
         Ok(run)
     }
@@ -144,12 +148,17 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
 /// The commit of the working tree: `git rev-parse HEAD`, with `-dirty` when tracked files
 /// differ from it, or `unknown` outside a git checkout. `FINGER_COMMIT` overrides it (for
 /// builds from a source archive).
+///
+/// Git runs in the source tree the binary was built from, not in the current directory, so
+/// that a run started from elsewhere still records the code that made it.
 pub fn current_commit() -> String {
     if let Ok(c) = std::env::var("FINGER_COMMIT") {
         return c;
     }
     let git = |args: &[&str]| {
         Command::new("git")
+            .arg("-C")
+            .arg(env!("CARGO_MANIFEST_DIR"))
             .args(args)
             .output()
             .ok()

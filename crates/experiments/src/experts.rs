@@ -1,0 +1,465 @@
+//! The two experts of the paper, A3C actor-critics that see what the learner never sees:
+//! - `pomdp-expert` on the exact belief, `[θ/2, x_c/40, b]` ([`BeliefEnv`]);
+//! - `mdp-expert` on the full state, `[θ/2, x_c/40, x_l/40, x_r/40]` ([`FingerEnv`]).
+//!
+//! The config defaults give the authors' experts: the POMDP expert reads the belief's
+//! probabilities and `θ/2, x_c/40`, in the lossless compact form (496 values: the 494 bump
+//! pairs that can ever carry mass, instead of the 1,681 cells of the grid, which only makes
+//! the first layer 3.4 times smaller; `"belief_input": "full"` gives the 1,683-value input).
+//! The validated recipe (`configs/full/pomdp-expert.json`) changes how the same information
+//! is presented, each change a `Deviation from paper` below and measured in
+//! `docs/results/experts.md`: the belief relative to its largest value ([`BeliefScale`]),
+//! one-hot `θ` and `x_c` ([`ObsEncoding`]), and the belief's marginals of each bump's offset
+//! from the cart ([`BeliefFeatures::cart_offsets`]).
+//!
+//! [`LoadedExpert`] is the way back from a finished run to a policy (Fig. 4, DAgger).
+
+use std::path::Path;
+
+use agents::a3c::{A3c, A3cConfig};
+use agents::kernels::Backend;
+use agents::trainer::{Features, PrivilegedFeatures, Trainer};
+use agents::{Checkpoint, MlpActorCritic, MlpShape, policy};
+use anyhow::{Context, Result, bail};
+use belief::{BeliefEnv, COMPACT_INPUT_DIM, EXPERT_INPUT_DIM};
+use finger_sim::{FingerEnv, FingerObs, GRID, N_ACTIONS, STATE_DIM};
+use rand_pcg::Pcg64;
+use rl_core::Privileged;
+use serde::{Deserialize, Serialize};
+
+use crate::registry::{AgentConfig, RunConfig, Typed};
+use crate::run::RunDir;
+
+/// Which form of the belief the POMDP expert reads.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum BeliefInput {
+    /// `[θ/2, x_c/40, b over the 494 legal pairs]`, 496 values.
+    #[default]
+    Compact,
+    /// `[θ/2, x_c/40, b over the 41 × 41 grid]`, 1,683 values (the authors' input).
+    Full,
+}
+
+/// How the belief's values are scaled in the expert's input.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum BeliefScale {
+    /// The probabilities themselves (the authors' input).
+    #[default]
+    Probability,
+    /// Each probability divided by the largest one.
+    // Deviation from paper: the authors feed the probabilities, which start at 1/494 and
+    // barely move a freshly initialised layer; divided by their maximum they are in [0, 1]
+    // from the first step. The map is invertible (the probabilities sum to 1), so no
+    // information is lost.
+    Relative,
+}
+
+fn rescale(beliefs: &mut [f32], scale: BeliefScale) {
+    if scale == BeliefScale::Relative {
+        let max = beliefs.iter().copied().fold(0.0f32, f32::max);
+        if max > 0.0 {
+            let inv = 1.0 / max;
+            beliefs.iter_mut().for_each(|b| *b *= inv);
+        }
+    }
+}
+
+/// How the observed `(θ, x_c)` part of the expert's input is encoded.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ObsEncoding {
+    /// `[θ/2, x_c/40]`, the authors' two numbers.
+    #[default]
+    Scaled,
+    /// θ one-hot (3) and `x_c` one-hot (41).
+    // Deviation from paper: the authors feed `θ/2, x_c/40`. One-hot codes let a hidden unit
+    // gate on one cart position, which a decision such as "the right bump is next to me"
+    // (a product of the position and the belief) needs; they carry the same information.
+    OneHot,
+}
+
+/// Offsets `x − x_c` of a bump from the cart: `-40..=40`.
+pub const N_OFFSETS: usize = 2 * GRID - 1;
+
+/// The POMDP expert's input: the observation and the belief, in the configured forms.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct BeliefFeatures {
+    /// Compact (494 legal pairs) or full (41 × 41) belief.
+    pub input: BeliefInput,
+    /// Probabilities or relative to the largest.
+    pub scale: BeliefScale,
+    /// How `(θ, x_c)` is encoded.
+    pub obs: ObsEncoding,
+    /// Append the belief's marginal of each bump's offset from the cart (2 × 81 values).
+    pub cart_offsets: bool,
+}
+
+impl BeliefFeatures {
+    /// Length of the input.
+    pub fn len(&self) -> usize {
+        let belief = match self.input {
+            BeliefInput::Compact => COMPACT_INPUT_DIM - 2,
+            BeliefInput::Full => EXPERT_INPUT_DIM - 2,
+        };
+        belief
+            + match self.obs {
+                ObsEncoding::Scaled => 2,
+                ObsEncoding::OneHot => 3 + GRID,
+            }
+            + if self.cart_offsets { 2 * N_OFFSETS } else { 0 }
+    }
+
+    /// Never empty (the observation alone has two values).
+    pub fn is_empty(&self) -> bool {
+        false
+    }
+
+    /// Writes the input for the state `env` is in.
+    ///
+    /// # Panics
+    /// If `out.len() != self.len()`.
+    pub fn write_into(&self, env: &BeliefEnv, out: &mut [f32]) {
+        assert_eq!(out.len(), self.len(), "the POMDP expert's input has {} values", self.len());
+        // The belief writers put `[θ/2, x_c/40]` first; with one-hot codes they write into the
+        // tail and the head is overwritten.
+        let head = match self.obs {
+            ObsEncoding::Scaled => 0,
+            ObsEncoding::OneHot => 3 + GRID - 2,
+        };
+        let (main, offsets) =
+            out.split_at_mut(self.len() - if self.cart_offsets { 2 * N_OFFSETS } else { 0 });
+        match self.input {
+            BeliefInput::Compact => env.write_compact_input(&mut main[head..]),
+            BeliefInput::Full => env.write_privileged(&mut main[head..]),
+        }
+        rescale(&mut main[head + 2..], self.scale);
+        if self.cart_offsets {
+            // Deviation from paper: the same belief seen from the cart, P(x_l − x_c = k) and
+            // P(x_r − x_c = k): "the right bump is next to me" becomes one input instead of a
+            // product of the cart position and 494 cells that a network must learn per
+            // position. These are sums of the belief's own probabilities.
+            offsets.fill(0.0);
+            let cart = i32::from(env.sim().obs().cart);
+            let base = GRID as i32 - 1;
+            for (pair, p) in env.belief().support() {
+                let l = (i32::from(pair.left) - cart + base) as usize;
+                let r = (i32::from(pair.right) - cart + base) as usize;
+                offsets[l] += p as f32;
+                offsets[N_OFFSETS + r] += p as f32;
+            }
+        }
+        let out = main;
+        if self.obs == ObsEncoding::OneHot {
+            let obs = env.sim().obs();
+            out[..3 + GRID].fill(0.0);
+            out[obs.theta.index()] = 1.0;
+            out[3 + usize::from(obs.cart)] = 1.0;
+        }
+    }
+}
+
+impl Features<BeliefEnv> for BeliefFeatures {
+    fn dim(&self, _env: &BeliefEnv) -> usize {
+        self.len()
+    }
+    fn write(&self, env: &BeliefEnv, _obs: &FingerObs, out: &mut [f32]) {
+        self.write_into(env, out);
+    }
+}
+
+/// The config of `pomdp-expert`. The defaults are the authors' input and A3C's defaults;
+/// `configs/full/pomdp-expert.json` is the validated recipe.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct PomdpExpertConfig {
+    /// Budget and evaluation schedule.
+    pub run: RunConfig,
+    /// Which form of the belief the expert reads.
+    pub belief_input: BeliefInput,
+    /// How the belief's values are scaled.
+    pub belief_scale: BeliefScale,
+    /// How the observed `(θ, x_c)` is encoded.
+    pub obs_encoding: ObsEncoding,
+    /// Append the belief's marginals of each bump's offset from the cart.
+    pub cart_offsets: bool,
+    /// A3C's hyperparameters.
+    pub a3c: A3cConfig,
+}
+
+impl Default for PomdpExpertConfig {
+    fn default() -> Self {
+        Self {
+            run: RunConfig::default(),
+            belief_input: BeliefInput::Compact,
+            belief_scale: BeliefScale::Probability,
+            obs_encoding: ObsEncoding::Scaled,
+            cart_offsets: false,
+            a3c: A3cConfig::default(),
+        }
+    }
+}
+
+/// The config of `mdp-expert`.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct MdpExpertConfig {
+    /// Budget and evaluation schedule.
+    pub run: RunConfig,
+    /// A3C's hyperparameters.
+    pub a3c: A3cConfig,
+}
+
+impl AgentConfig for PomdpExpertConfig {
+    fn run(&self) -> &RunConfig {
+        &self.run
+    }
+    fn run_mut(&mut self) -> &mut RunConfig {
+        &mut self.run
+    }
+    fn validate(&self) -> Result<()> {
+        Ok(self.a3c.validate()?)
+    }
+    fn threads(&self) -> usize {
+        self.a3c.workers
+    }
+}
+
+impl AgentConfig for MdpExpertConfig {
+    fn run(&self) -> &RunConfig {
+        &self.run
+    }
+    fn run_mut(&mut self) -> &mut RunConfig {
+        &mut self.run
+    }
+    fn validate(&self) -> Result<()> {
+        Ok(self.a3c.validate()?)
+    }
+    fn threads(&self) -> usize {
+        self.a3c.workers
+    }
+}
+
+impl PomdpExpertConfig {
+    /// The expert's input features.
+    pub fn features(&self) -> BeliefFeatures {
+        BeliefFeatures {
+            input: self.belief_input,
+            scale: self.belief_scale,
+            obs: self.obs_encoding,
+            cart_offsets: self.cart_offsets,
+        }
+    }
+}
+
+fn build_pomdp(c: &PomdpExpertConfig, seed: u64, _expert: Option<&Path>) -> Result<Box<dyn Trainer>> {
+    let make = Box::new(BeliefEnv::new);
+    Ok(Box::new(A3c::new(c.a3c.clone(), c.run.env_steps, seed, make, c.features())?))
+}
+
+fn build_mdp(c: &MdpExpertConfig, seed: u64, _expert: Option<&Path>) -> Result<Box<dyn Trainer>> {
+    let make = Box::new(FingerEnv::new);
+    Ok(Box::new(A3c::new(c.a3c.clone(), c.run.env_steps, seed, make, PrivilegedFeatures)?))
+}
+
+/// `pomdp-expert`: A3C on the exact belief.
+pub static POMDP_EXPERT: Typed<PomdpExpertConfig> = Typed {
+    name: "pomdp-expert",
+    about: "A3C actor-critic on the exact belief (the paper's POMDP expert)",
+    needs_expert: false,
+    build: build_pomdp,
+};
+
+/// `mdp-expert`: A3C on the full state.
+pub static MDP_EXPERT: Typed<MdpExpertConfig> = Typed {
+    name: "mdp-expert",
+    about: "A3C actor-critic on the full state (the paper's MDP expert)",
+    needs_expert: false,
+    build: build_mdp,
+};
+
+/// What a loaded expert reads.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ExpertInput {
+    /// The belief (the POMDP expert).
+    Belief(BeliefFeatures),
+    /// The full state (4 values; the MDP expert).
+    State,
+}
+
+impl ExpertInput {
+    /// Length of the features.
+    pub fn dim(self) -> usize {
+        match self {
+            ExpertInput::Belief(f) => f.len(),
+            ExpertInput::State => STATE_DIM,
+        }
+    }
+}
+
+/// A trained expert, loaded from its run directory: the network and what it reads.
+#[derive(Clone, Debug)]
+pub struct LoadedExpert {
+    /// The agent that trained it (`pomdp-expert` or `mdp-expert`).
+    pub agent: String,
+    /// What it reads.
+    pub input: ExpertInput,
+    /// Its actor-critic.
+    pub net: MlpActorCritic,
+    features: Vec<f32>,
+}
+
+/// The checkpoint file of a run.
+pub fn checkpoint_path(run: &RunDir) -> std::path::PathBuf {
+    run.checkpoint_dir().join("latest.safetensors")
+}
+
+/// Reads a run's checkpoint.
+pub fn read_checkpoint(run: &RunDir) -> Result<Checkpoint> {
+    let path = checkpoint_path(run);
+    let bytes = std::fs::read(&path).with_context(|| format!("reading {}", path.display()))?;
+    Checkpoint::from_bytes(&bytes).with_context(|| format!("reading {}", path.display()))
+}
+
+impl LoadedExpert {
+    /// Loads the expert trained in `dir` (its latest checkpoint; a complete run's is its
+    /// final one).
+    pub fn load(dir: &Path) -> Result<LoadedExpert> {
+        let run = RunDir::open(dir)?;
+        let manifest = run.manifest()?;
+        let (input, a3c) = match manifest.agent.as_str() {
+            "pomdp-expert" => {
+                let c: PomdpExpertConfig = run.config()?;
+                (ExpertInput::Belief(c.features()), c.a3c)
+            }
+            "mdp-expert" => (ExpertInput::State, run.config::<MdpExpertConfig>()?.a3c),
+            other => bail!("{} holds a {other} run, not an expert", dir.display()),
+        };
+        let shape = MlpShape { d_in: input.dim(), n_actions: N_ACTIONS, trunk: a3c.hidden.clone() };
+        // The initial values are overwritten by the checkpoint; any stream will do.
+        let mut rng = rl_core::seed::rng(0, &[]);
+        let mut net = MlpActorCritic::new(&shape, &mut rng, Backend::Auto)?;
+        let ck = read_checkpoint(&run)?;
+        ck.load_params(&format!("{}/shared", agents::a3c::PREFIX), net.net_mut().params_mut())
+            .with_context(|| format!("loading the expert's weights from {}", dir.display()))?;
+        Ok(LoadedExpert { agent: manifest.agent, input, net, features: vec![0.0; input.dim()] })
+    }
+
+    /// Writes the expert's input for the state `env` is in (the belief, or the true state of
+    /// its simulator).
+    pub fn write_features(&self, env: &BeliefEnv, out: &mut [f32]) {
+        match self.input {
+            ExpertInput::Belief(f) => f.write_into(env, out),
+            ExpertInput::State => env.sim().write_privileged(out),
+        }
+    }
+
+    /// The expert's logits in the state `env` is in.
+    pub fn logits(&mut self, env: &BeliefEnv) -> [f32; N_ACTIONS] {
+        let mut x = std::mem::take(&mut self.features);
+        self.write_features(env, &mut x);
+        let (logits, _) = self.net.act(&x, 1);
+        let mut out = [0.0; N_ACTIONS];
+        out.copy_from_slice(&logits[..N_ACTIONS]);
+        self.features = x;
+        out
+    }
+
+    /// The expert's action in the state `env` is in: the most likely one, or one sampled
+    /// from `rng`.
+    pub fn act(&mut self, env: &BeliefEnv, greedy: bool, rng: &mut Pcg64) -> Result<usize> {
+        let logits = self.logits(env);
+        let a = if greedy { policy::argmax(&logits) } else { policy::sample(&logits, rng) };
+        a.context("the expert's logits are not finite")
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use finger_sim::Action;
+    use rl_core::Env;
+
+    #[test]
+    fn belief_features_are_the_belief_rescaled_and_the_observation_encoded() {
+        let mut env = BeliefEnv::new();
+        env.reset(Some(5)).unwrap();
+        for a in [Action::RightSoft, Action::RightSoft, Action::LeftSoft] {
+            env.step_action(a).unwrap();
+        }
+        let mut compact = vec![0.0; COMPACT_INPUT_DIM];
+        env.write_compact_input(&mut compact);
+        let obs = env.sim().obs();
+        let cases = [
+            (BeliefScale::Probability, ObsEncoding::Scaled),
+            (BeliefScale::Relative, ObsEncoding::Scaled),
+            (BeliefScale::Relative, ObsEncoding::OneHot),
+        ];
+        for (scale, enc) in cases {
+            let f = BeliefFeatures { input: BeliefInput::Compact, scale, obs: enc, cart_offsets: false };
+            let mut x = vec![f32::NAN; f.len()];
+            f.write_into(&env, &mut x);
+            let (head, belief) = x.split_at(f.len() - (COMPACT_INPUT_DIM - 2));
+            match enc {
+                ObsEncoding::Scaled => assert_eq!(head, &compact[..2]),
+                ObsEncoding::OneHot => {
+                    assert_eq!(head.len(), 44);
+                    assert_eq!(head.iter().sum::<f32>(), 2.0);
+                    assert_eq!(head[obs.theta.index()], 1.0);
+                    assert_eq!(head[3 + usize::from(obs.cart)], 1.0);
+                }
+            }
+            let max = compact[2..].iter().copied().fold(0.0f32, f32::max);
+            let k = if scale == BeliefScale::Relative { 1.0 / max } else { 1.0 };
+            for (got, p) in belief.iter().zip(&compact[2..]) {
+                assert!((got - p * k).abs() <= 1e-6 * k, "{got} vs {p} x {k}");
+            }
+        }
+        let full = BeliefFeatures {
+            input: BeliefInput::Full,
+            scale: BeliefScale::Probability,
+            obs: ObsEncoding::Scaled,
+            cart_offsets: false,
+        };
+        let mut x = vec![0.0; full.len()];
+        full.write_into(&env, &mut x);
+        let mut want = vec![0.0; EXPERT_INPUT_DIM];
+        env.write_privileged(&mut want);
+        assert_eq!(x, want);
+    }
+
+    #[test]
+    fn cart_offsets_are_the_bump_marginals_seen_from_the_cart() {
+        let mut env = BeliefEnv::new();
+        env.reset(Some(11)).unwrap();
+        env.step_action(Action::RightSoft).unwrap();
+        let f = BeliefFeatures {
+            input: BeliefInput::Compact,
+            scale: BeliefScale::Relative,
+            obs: ObsEncoding::OneHot,
+            cart_offsets: true,
+        };
+        let mut x = vec![f32::NAN; f.len()];
+        f.write_into(&env, &mut x);
+        assert_eq!(f.len(), 44 + 494 + 162);
+        let offsets = &x[44 + 494..];
+        let (left, right) = offsets.split_at(N_OFFSETS);
+        assert!((left.iter().sum::<f32>() - 1.0).abs() < 1e-5);
+        assert!((right.iter().sum::<f32>() - 1.0).abs() < 1e-5);
+        let cart = i32::from(env.sim().obs().cart);
+        for k in -40..=40i32 {
+            let idx = (k + 40) as usize;
+            let want_l: f64 =
+                env.belief().support().filter(|(p, _)| i32::from(p.left) - cart == k).map(|(_, p)| p).sum();
+            let want_r: f64 =
+                env.belief().support().filter(|(p, _)| i32::from(p.right) - cart == k).map(|(_, p)| p).sum();
+            assert!((f64::from(left[idx]) - want_l).abs() < 1e-6, "left offset {k}");
+            assert!((f64::from(right[idx]) - want_r).abs() < 1e-6, "right offset {k}");
+        }
+        // The cart is never on a bump at a Zero angle: no mass at offset 0 after a free step.
+        if env.sim().obs().theta == finger_sim::Theta::Zero {
+            assert_eq!((left[40], right[40]), (0.0, 0.0));
+        }
+    }
+}
