@@ -56,6 +56,7 @@ pub mod a3c;
 pub mod checkpoint;
 pub mod episodes;
 mod error;
+pub mod history;
 pub mod init;
 pub mod kernels;
 pub mod loss;
