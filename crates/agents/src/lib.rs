@@ -18,6 +18,8 @@
 //! - [`trainer`]: the [`Trainer`] interface the command line drives (train to a step count,
 //!   evaluate, checkpoint, restore), feature sources and the batched evaluator;
 //! - [`a3c`]: asynchronous advantage actor-critic, the two experts' algorithm;
+//! - [`dagger`]: DAgger with a recurrent learner on histories and an expert on privileged
+//!   information;
 //! - [`episodes`]: environments with per-episode seeds, whose positions checkpoint exactly;
 //! - [`stock`]: the same networks from stock candle layers with autograd, the reference the
 //!   hand-written passes are tested and benchmarked against.
@@ -54,6 +56,7 @@
 
 pub mod a3c;
 pub mod checkpoint;
+pub mod dagger;
 pub mod episodes;
 mod error;
 pub mod history;

@@ -6,6 +6,7 @@
 //! file IO, which the library crates below it never do.
 
 pub mod curve;
+pub mod dagger;
 pub mod experts;
 pub mod fig4;
 pub mod figures;

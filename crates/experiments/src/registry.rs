@@ -9,6 +9,7 @@
 use std::path::Path;
 
 use agents::Trainer;
+use agents::history::HistoryLen;
 use anyhow::{Context, Result, bail, ensure};
 use serde::{Deserialize, Serialize, de::DeserializeOwned};
 
@@ -66,6 +67,20 @@ pub trait AgentConfig: Serialize + DeserializeOwned + Default + Clone + Send + S
     fn validate(&self) -> Result<()>;
     /// OS threads a run with this config keeps busy.
     fn threads(&self) -> usize;
+    /// Sets the observation-action history the agent reads (`--history`); agents that read
+    /// none refuse.
+    fn set_history(&mut self, history: HistoryLen) -> Result<()> {
+        bail!("this agent reads no observation-action history, so --history {history:?} does not apply")
+    }
+}
+
+/// Command-line overrides applied over a config file.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Overrides {
+    /// `--steps`: the step budget.
+    pub steps: Option<u64>,
+    /// `--history`: the history the agent reads.
+    pub history: Option<HistoryLen>,
 }
 
 /// A config after parsing, overriding and validation.
@@ -96,7 +111,11 @@ pub trait Agent: Sync {
     fn needs_expert(&self) -> bool;
     /// Parses `text` (a config file's contents; `None`: the defaults), applies `steps`
     /// (`--steps`) and validates. `origin` names the source in error messages.
-    fn resolve(&self, text: Option<&str>, origin: &str, steps: Option<u64>) -> Result<Resolved>;
+    fn resolve(&self, text: Option<&str>, origin: &str, steps: Option<u64>) -> Result<Resolved> {
+        self.resolve_with(text, origin, &Overrides { steps, history: None })
+    }
+    /// [`Agent::resolve`] with every command-line override.
+    fn resolve_with(&self, text: Option<&str>, origin: &str, overrides: &Overrides) -> Result<Resolved>;
     /// Builds a fresh trainer from a resolved config.
     fn build(&self, config: &serde_json::Value, seed: u64, expert: Option<&Path>)
     -> Result<Box<dyn Trainer>>;
@@ -137,10 +156,13 @@ impl<C: AgentConfig> Agent for Typed<C> {
     fn needs_expert(&self) -> bool {
         self.needs_expert
     }
-    fn resolve(&self, text: Option<&str>, origin: &str, steps: Option<u64>) -> Result<Resolved> {
+    fn resolve_with(&self, text: Option<&str>, origin: &str, overrides: &Overrides) -> Result<Resolved> {
         let mut c = self.parse(text, origin)?;
-        if let Some(s) = steps {
+        if let Some(s) = overrides.steps {
             c.run_mut().env_steps = s;
+        }
+        if let Some(h) = overrides.history {
+            c.set_history(h).with_context(|| format!("--history for {}", self.name))?;
         }
         c.run().validate().with_context(|| format!("config {origin}"))?;
         c.validate().with_context(|| format!("config {origin}"))?;
@@ -165,7 +187,12 @@ impl<C: AgentConfig> Agent for Typed<C> {
 }
 
 /// Every agent the command line can train, by name.
-pub static AGENTS: [&dyn Agent; 2] = [&crate::experts::POMDP_EXPERT, &crate::experts::MDP_EXPERT];
+pub static AGENTS: [&dyn Agent; 4] = [
+    &crate::experts::POMDP_EXPERT,
+    &crate::experts::MDP_EXPERT,
+    &crate::dagger::DAGGER_POMDP,
+    &crate::dagger::DAGGER_MDP,
+];
 
 /// The agent called `name`.
 pub fn find(name: &str) -> Result<&'static dyn Agent> {

@@ -19,6 +19,7 @@ use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 use agents::Trainer;
+use agents::history::HistoryLen;
 use anyhow::{Context, Result, bail, ensure};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use serde::Serialize;
@@ -26,7 +27,7 @@ use tracing::{info, warn};
 
 use crate::curve::{CurveRow, CurveWriter};
 use crate::experts::{checkpoint_path, read_checkpoint};
-use crate::registry::{self, Agent, Resolved, RunConfig};
+use crate::registry::{self, Agent, Overrides, Resolved, RunConfig};
 use crate::run::{EvalSummary, Manifest, RunDir, Status, current_commit, write_atomic};
 use crate::scripted::{self, Scripted};
 
@@ -61,6 +62,14 @@ pub struct TrainArgs {
     /// Print the number of OS threads the run would keep busy, and exit.
     #[arg(long)]
     pub print_threads: bool,
+    /// The observation-action history a history agent reads: the last N steps, or `full`
+    /// (the whole episode, with the recurrent state carried).
+    #[arg(long, value_parser = parse_history)]
+    pub history: Option<HistoryLen>,
+}
+
+fn parse_history(s: &str) -> std::result::Result<HistoryLen, String> {
+    HistoryLen::parse(s).ok_or_else(|| format!("{s:?} is neither a positive number of steps nor `full`"))
 }
 
 /// `experiments eval`.
@@ -97,6 +106,10 @@ fn read_config(path: Option<&Path>) -> Result<Option<String>> {
 /// Runs `experiments train`.
 pub fn train(args: &TrainArgs) -> Result<()> {
     if let Some(dir) = &args.resume {
+        ensure!(
+            args.history.is_none(),
+            "--history cannot change a run being resumed (it is in its config.json)"
+        );
         let run = RunDir::open(dir)?;
         return resume(&run, args.steps, args.expert.as_deref());
     }
@@ -104,7 +117,8 @@ pub fn train(args: &TrainArgs) -> Result<()> {
     let agent = registry::find(name)?;
     let text = read_config(args.config.as_deref())?;
     let origin = args.config.as_ref().map_or("(defaults)".to_string(), |p| p.display().to_string());
-    let resolved = agent.resolve(text.as_deref(), &origin, args.steps)?;
+    let overrides = Overrides { steps: args.steps, history: args.history };
+    let resolved = agent.resolve_with(text.as_deref(), &origin, &overrides)?;
     if args.print_threads {
         println!("{}", resolved.threads);
         return Ok(());

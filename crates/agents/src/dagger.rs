@@ -1,0 +1,1181 @@
+//! DAgger (Ross, Gordon and Bagnell 2011, <https://arxiv.org/abs/1011.0686>) with a recurrent
+//! learner on observation-action histories and an expert on privileged information: the
+//! paper's `dagger-pomdp` (expert on the exact belief) and `dagger-mdp` (expert on the true
+//! state). See `docs/algorithms/dagger.md`.
+//!
+//! The file reads in the order the algorithm runs: config (with the β schedule), the two
+//! parties (the [`Expert`], which needs [`Privileged`], and the learner, which reads
+//! [`History`] only), the aggregated [`Dataset`], one iteration (rollout of the mixture,
+//! labelling, aggregation, training), the trainer, evaluation and checkpoints.
+//!
+//! One iteration `i`:
+//! 1. play `episodes_per_iter` episodes in lock-step; at every step of every episode the
+//!    expert labels the state the episode is in, a coin from the `EXPLORE` stream picks who
+//!    acts (the expert with probability `β_i`, the learner otherwise), and the executed action
+//!    and the next observation are pushed into the episode's [`History`] whoever acted;
+//! 2. append every visited decision (its history row and the expert's label) to the dataset;
+//! 3. train the LSTM on the whole dataset: cross-entropy on the expert's labels, Adam,
+//!    `epochs_per_iter` passes (at most `max_updates_per_iter` minibatches);
+//! 4. the caller evaluates the learner alone ([`Trainer::evaluate`]).
+//!
+//! Who sees what is a property of the types, not a convention: the expert is any
+//! [`Expert<E>`], and `Expert` is declared only for `E: Privileged`, so an environment without
+//! ground truth (the real robot) cannot host one; the learner's acting function takes
+//! `&mut [&mut LearnerMemory]`, and a [`LearnerMemory`] is built from observation features and
+//! actions only, so nothing the learner reads can carry the bumps, the belief or the state.
+//! The dataset holds exactly those history rows and the labels.
+//!
+//! With [`HistoryLen::Window`] the learner reads the last `n` steps from a zero state at every
+//! decision (the paper's n = 16); training cuts the same windows from the stored episodes and
+//! puts the loss on their last step. With [`HistoryLen::Full`] the learner carries its LSTM
+//! state over the whole episode (advanced on every step, expert-controlled steps included);
+//! training runs whole episodes and puts the loss on every step. A minibatch holds about
+//! `batch_size` labelled decisions either way.
+//!
+//! Reproducibility: one root seed. Episode `j` of iteration `i` starts from
+//! `reset(Some(derive(root, [ENV, i, j])))`; the mixture coins, the learner's sampled actions
+//! and the minibatch order come from `rng(root, [EXPLORE])`, `rng(root, [ACT])` and
+//! `rng(root, [BATCH])`; everything runs on the calling thread. The same seed gives the same
+//! weights bit for bit, and a checkpoint (taken between iterations, so no episode is in
+//! flight) continues the run exactly.
+
+use std::collections::HashMap;
+
+use rand_pcg::Pcg64;
+use rl_core::{Env, Observation, Privileged, seed};
+use serde::{Deserialize, Serialize};
+
+use crate::checkpoint::Checkpoint;
+use crate::error::{AgentsError, Result, invalid};
+use crate::history::{History, HistoryLen, step_width, window_ending_at, write_batch};
+use crate::kernels::Backend;
+use crate::models::{LstmPolicy, MlpActorCritic, RecurrentShape, SeqInput};
+use crate::nn::{HeadRows, LstmState};
+use crate::optim::{Adam, AdamConfig, Optimizer, clip_coefficient};
+use crate::policy;
+use crate::trainer::{EnvFactory, EvalStats, Features, Trainer, evaluate_batched};
+
+// ---------------------------------------------------------------------------------------------
+// Config
+// ---------------------------------------------------------------------------------------------
+
+/// How β, the probability that the expert acts at a step, falls over the iterations
+/// (iterations are numbered from 0, and β_0 = 1 in every schedule: the first data is the
+/// expert's own, behaviour cloning).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case", tag = "kind", deny_unknown_fields)]
+pub enum BetaSchedule {
+    /// `β_i = p^i`: Ross et al.'s geometric decay (their `β_i = p^{i−1}` counts from 1).
+    Exponential {
+        /// The ratio `p`, in `[0, 1]`.
+        p: f64,
+    },
+    /// `β_i = max(0, 1 − i / rounds)`: a linear ramp to 0 over `rounds` iterations
+    /// (imitation's `LinearBetaSchedule`, 15 rounds by default there).
+    Linear {
+        /// Iterations until β reaches 0 (at least 1).
+        rounds: u64,
+    },
+    /// `β_0 = 1`, then 0: the learner acts alone from the second iteration (the
+    /// parameter-free choice Ross et al. report working best in practice).
+    FirstOnly,
+}
+
+impl BetaSchedule {
+    /// β at iteration `i` (from 0).
+    pub fn beta(&self, i: u64) -> f64 {
+        match *self {
+            BetaSchedule::Exponential { p } => {
+                if i == 0 {
+                    1.0
+                } else {
+                    p.powf(i as f64)
+                }
+            }
+            BetaSchedule::Linear { rounds } => (1.0 - i as f64 / rounds.max(1) as f64).max(0.0),
+            BetaSchedule::FirstOnly => {
+                if i == 0 {
+                    1.0
+                } else {
+                    0.0
+                }
+            }
+        }
+    }
+
+    fn validate(&self) -> Result<()> {
+        match *self {
+            BetaSchedule::Exponential { p } if !(p.is_finite() && (0.0..=1.0).contains(&p)) => {
+                Err(invalid(format!("dagger.beta.p must be in [0, 1] (got {p})")))
+            }
+            BetaSchedule::Linear { rounds: 0 } => {
+                Err(invalid("dagger.beta.rounds must be at least 1 (got 0)"))
+            }
+            _ => Ok(()),
+        }
+    }
+}
+
+/// Hyperparameters of DAgger. Each field says where its default comes from: the paper
+/// (Nguyen et al. 2020), Ross et al. 2011, or ours (chosen on this domain, measured in
+/// `docs/results/dagger.md`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct DaggerConfig {
+    /// What the learner reads: the last 16 steps (the paper, §IV) or the whole episode
+    /// (an extension: the carried state can remember what left the window).
+    pub history: HistoryLen,
+    /// LSTM width. Source: the paper's agents (256).
+    pub hidden: usize,
+    /// Hidden widths of the policy MLP on the LSTM state. Ours: the reference benchmark's
+    /// actor head (256, 256).
+    pub head_hidden: Vec<usize>,
+    /// The β schedule. Ours: `β_i = 0.5^i` (Ross et al.'s exponential form; the paper does not
+    /// give its schedule).
+    pub beta: BetaSchedule,
+    /// Episodes played per iteration (in lock-step, so the learner and the expert act on
+    /// batches). Ours.
+    pub episodes_per_iter: usize,
+    /// Passes over the aggregated dataset after each iteration's rollouts. Ours; imitation's
+    /// DAgger trains 4 epochs per round.
+    pub epochs_per_iter: f64,
+    /// The most minibatch updates one iteration may make, so that the cost of an iteration
+    /// stops growing with the dataset. Ours.
+    pub max_updates_per_iter: usize,
+    /// Labelled decisions per minibatch (windows with `Window`; whole episodes adding up to
+    /// at least this many decisions with `Full`). Ours: the reference benchmark's 64.
+    pub batch_size: usize,
+    /// Adam learning rate. Ours (PyTorch's default is 1e-3).
+    pub lr: f32,
+    /// Gradient-norm clip (0: none). Ours.
+    pub max_grad_norm: f32,
+    /// Whether the learner takes its most likely action in the rollouts (true) or samples its
+    /// policy (false). Ours: sampling, the policy that is evaluated.
+    pub rollout_greedy: bool,
+}
+
+impl Default for DaggerConfig {
+    fn default() -> Self {
+        Self {
+            history: HistoryLen::default(),
+            hidden: 256,
+            head_hidden: vec![256, 256],
+            beta: BetaSchedule::Exponential { p: 0.5 },
+            episodes_per_iter: 32,
+            epochs_per_iter: 2.0,
+            max_updates_per_iter: 100,
+            batch_size: 64,
+            lr: 1e-3,
+            max_grad_norm: 1.0,
+            rollout_greedy: false,
+        }
+    }
+}
+
+impl DaggerConfig {
+    /// Checks every field, naming the first impossible one.
+    pub fn validate(&self) -> Result<()> {
+        if self.history == HistoryLen::Window(0) {
+            return Err(invalid("dagger.history window must be at least 1 step (got 0)"));
+        }
+        for (name, v) in [
+            ("hidden", self.hidden),
+            ("episodes_per_iter", self.episodes_per_iter),
+            ("max_updates_per_iter", self.max_updates_per_iter),
+            ("batch_size", self.batch_size),
+        ] {
+            if v == 0 {
+                return Err(invalid(format!("dagger.{name} must be at least 1 (got 0)")));
+            }
+        }
+        if let Some(i) = self.head_hidden.iter().position(|&w| w == 0) {
+            return Err(invalid(format!("dagger.head_hidden[{i}] must be at least 1 (got 0)")));
+        }
+        self.beta.validate()?;
+        if !(self.epochs_per_iter.is_finite() && self.epochs_per_iter > 0.0) {
+            return Err(invalid(format!(
+                "dagger.epochs_per_iter must be positive (got {})",
+                self.epochs_per_iter
+            )));
+        }
+        if !(self.lr.is_finite() && self.lr > 0.0) {
+            return Err(invalid(format!("dagger.lr must be positive and finite (got {})", self.lr)));
+        }
+        if !(self.max_grad_norm.is_finite() && self.max_grad_norm >= 0.0) {
+            return Err(invalid(format!(
+                "dagger.max_grad_norm must be finite and non-negative (got {})",
+                self.max_grad_norm
+            )));
+        }
+        Ok(())
+    }
+
+    /// The learner's network shape for observations of `obs_dim` features and `n_actions`
+    /// actions.
+    pub fn shape(&self, obs_dim: usize, n_actions: usize) -> RecurrentShape {
+        RecurrentShape {
+            d_in: step_width(obs_dim, n_actions),
+            n_actions,
+            hidden: self.hidden,
+            head_hidden: self.head_hidden.clone(),
+            ..RecurrentShape::default()
+        }
+    }
+
+    /// Minibatch updates after an iteration that left `decisions` labelled decisions in the
+    /// dataset: `ceil(epochs_per_iter · decisions / batch_size)`, at most
+    /// `max_updates_per_iter`, at least 1.
+    pub fn updates_for(&self, decisions: usize) -> usize {
+        let want = (self.epochs_per_iter * decisions as f64 / self.batch_size as f64).ceil();
+        (want as usize).clamp(1, self.max_updates_per_iter)
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// The expert: any policy on privileged information
+// ---------------------------------------------------------------------------------------------
+
+/// The policy DAgger imitates. It may read anything of the environment (the belief, the true
+/// state), which is why it exists only for environments that have ground truth to give.
+pub trait Expert<E: Privileged>: Send {
+    /// Writes the expert's action in each state into `out` (`out.len() == states.len()`):
+    /// `states[k]` is an environment and its current observation.
+    fn label(&mut self, states: &[(&E, &E::Obs)], out: &mut [usize]) -> Result<()>;
+}
+
+/// An MLP actor-critic expert (an A3C expert) on features `X`, labelling with its most likely
+/// action.
+// Deviation from paper: the paper does not say whether its labels are the expert's sampled
+// or most likely actions; we label with the argmax, the expert's best guess, which is also
+// what a cross-entropy on hard targets can represent.
+#[derive(Clone, Debug)]
+pub struct MlpExpert<X> {
+    net: MlpActorCritic,
+    features: X,
+    x: Vec<f32>,
+}
+
+impl<X> MlpExpert<X> {
+    /// An expert acting with `net` on the features `features` writes.
+    pub fn new(net: MlpActorCritic, features: X) -> Self {
+        Self { net, features, x: Vec::new() }
+    }
+
+    /// The network.
+    pub fn net(&self) -> &MlpActorCritic {
+        &self.net
+    }
+}
+
+impl<E: Privileged, X: Features<E>> Expert<E> for MlpExpert<X> {
+    fn label(&mut self, states: &[(&E, &E::Obs)], out: &mut [usize]) -> Result<()> {
+        let Some(&(first, _)) = states.first() else { return Ok(()) };
+        let dim = self.features.dim(first);
+        let d_in = self.net.net().config().d_in;
+        if dim != d_in {
+            return Err(invalid(format!(
+                "the expert reads {d_in} features, its feature source writes {dim}"
+            )));
+        }
+        let n_actions = self.net.net().config().heads[MlpActorCritic::ACTOR].d_out;
+        self.x.resize(states.len() * dim, 0.0);
+        for (row, (env, obs)) in self.x.chunks_exact_mut(dim).zip(states) {
+            self.features.write(env, obs, row);
+        }
+        let (logits, _) = self.net.act(&self.x, states.len());
+        for (o, row) in out.iter_mut().zip(logits.chunks_exact(n_actions)) {
+            *o = policy::argmax(row)
+                .ok_or_else(|| AgentsError::Diverged { what: "the expert's logits are not finite".into() })?;
+        }
+        Ok(())
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// The learner: an LSTM policy that reads histories only
+// ---------------------------------------------------------------------------------------------
+
+/// What the learner carries through one episode: its [`History`] and, with
+/// [`HistoryLen::Full`], its recurrent state. Built from observation features and actions
+/// only.
+#[derive(Clone, Debug, PartialEq)]
+pub struct LearnerMemory {
+    history: History,
+    h: Vec<f32>,
+    c: Vec<f32>,
+    /// History rows the carried state has consumed.
+    fed: usize,
+}
+
+impl LearnerMemory {
+    /// The memory at the start of an episode whose first observation has features `obs`.
+    pub fn new(obs: &[f32], n_actions: usize, hidden: usize, capacity: usize) -> Self {
+        let mut history = History::new(obs.len(), n_actions, capacity);
+        history.reset(obs);
+        Self { history, h: vec![0.0; hidden], c: vec![0.0; hidden], fed: 0 }
+    }
+
+    /// Records that `action` was executed (by whoever acted) and `obs` observed after it.
+    pub fn push(&mut self, action: usize, obs: &[f32]) {
+        self.history.push(action, obs);
+    }
+
+    /// The history so far.
+    pub fn history(&self) -> &History {
+        &self.history
+    }
+}
+
+/// Reusable buffers of [`learner_logits`].
+#[derive(Debug, Default)]
+pub struct LearnerScratch {
+    x: Vec<f32>,
+    masks: Vec<f32>,
+    logits: Vec<f32>,
+}
+
+/// The learner's logits (`rows × n_actions`) at the current decision of each memory, from
+/// its history alone: the last `n` steps from a zero state ([`HistoryLen::Window`]), or one
+/// step of the carried state ([`HistoryLen::Full`], which consumes the newest history row).
+///
+/// # Panics
+/// With [`HistoryLen::Full`], if a memory's state is not exactly one row behind its history
+/// (every step must be fed once, whoever acted).
+pub fn learner_logits<'s>(
+    learner: &mut LstmPolicy,
+    mode: HistoryLen,
+    rows: &mut [&mut LearnerMemory],
+    scratch: &'s mut LearnerScratch,
+) -> &'s [f32] {
+    let batch = rows.len();
+    scratch.logits.clear();
+    if batch == 0 {
+        return &scratch.logits;
+    }
+    let width = rows[0].history.width();
+    match mode.window() {
+        Some(n) => {
+            let windows: Vec<&[f32]> = rows.iter().map(|m| m.history.window(Some(n))).collect();
+            let steps = windows.iter().map(|w| w.len() / width).max().unwrap_or(1);
+            scratch.x.resize(steps * batch * width, 0.0);
+            scratch.masks.resize(steps * batch, 0.0);
+            let padded = write_batch(&windows, width, steps, &mut scratch.x, &mut scratch.masks);
+            let input = SeqInput {
+                x: &scratch.x,
+                steps,
+                batch,
+                init: None,
+                masks: padded.then_some(&scratch.masks[..]),
+            };
+            scratch.logits.extend_from_slice(learner.logits(&input, HeadRows::Last));
+        }
+        None => {
+            let hidden = rows[0].h.len();
+            let mut state = LstmState::zeros(batch, hidden);
+            scratch.x.resize(batch * width, 0.0);
+            for (k, m) in rows.iter().enumerate() {
+                assert_eq!(m.fed + 1, m.history.len(), "the carried state must consume every step once");
+                scratch.x[k * width..(k + 1) * width].copy_from_slice(m.history.latest());
+                state.h[k * hidden..(k + 1) * hidden].copy_from_slice(&m.h);
+                state.c[k * hidden..(k + 1) * hidden].copy_from_slice(&m.c);
+            }
+            scratch.logits.extend_from_slice(learner.act(&scratch.x, &mut state, None));
+            for (k, m) in rows.iter_mut().enumerate() {
+                m.h.copy_from_slice(&state.h[k * hidden..(k + 1) * hidden]);
+                m.c.copy_from_slice(&state.c[k * hidden..(k + 1) * hidden]);
+                m.fed += 1;
+            }
+        }
+    }
+    &scratch.logits
+}
+
+fn choose(logits: &[f32], greedy: bool, rng: &mut Pcg64) -> Result<usize> {
+    let a = if greedy { policy::argmax(logits) } else { policy::sample(logits, rng) };
+    a.ok_or_else(|| AgentsError::Diverged { what: "a learner logit is not finite".into() })
+}
+
+// ---------------------------------------------------------------------------------------------
+// The aggregated dataset
+// ---------------------------------------------------------------------------------------------
+
+/// Every decision visited so far: per episode, the learner's history rows (`[len, width]`)
+/// and the expert's label at each of them.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Dataset {
+    width: usize,
+    steps: Vec<f32>,
+    labels: Vec<u32>,
+    /// First decision of each episode.
+    starts: Vec<usize>,
+    /// The episode each decision belongs to.
+    owner: Vec<u32>,
+}
+
+impl Dataset {
+    /// An empty dataset of history rows `width` wide.
+    pub fn new(width: usize) -> Self {
+        Self { width, ..Self::default() }
+    }
+
+    /// Labelled decisions held.
+    pub fn len(&self) -> usize {
+        self.labels.len()
+    }
+
+    /// Whether none is held.
+    pub fn is_empty(&self) -> bool {
+        self.labels.is_empty()
+    }
+
+    /// Episodes held.
+    pub fn episodes(&self) -> usize {
+        self.starts.len()
+    }
+
+    /// Width of a history row.
+    pub fn width(&self) -> usize {
+        self.width
+    }
+
+    /// Episode `i`: its history rows `[len, width]` and labels.
+    ///
+    /// # Panics
+    /// If `i >= self.episodes()`.
+    pub fn episode(&self, i: usize) -> (&[f32], &[u32]) {
+        let start = self.starts[i];
+        let end = self.starts.get(i + 1).copied().unwrap_or(self.labels.len());
+        (&self.steps[start * self.width..end * self.width], &self.labels[start..end])
+    }
+
+    /// Appends an episode: one history row and one label per decision.
+    ///
+    /// # Panics
+    /// If the rows are not `labels.len()` rows of `width`, or the episode is empty.
+    pub fn push(&mut self, rows: &[f32], labels: &[u32]) {
+        assert!(!labels.is_empty(), "an episode has at least one decision");
+        assert_eq!(rows.len(), labels.len() * self.width, "one history row per label");
+        let episode = self.starts.len() as u32;
+        self.starts.push(self.labels.len());
+        self.steps.extend_from_slice(rows);
+        self.labels.extend_from_slice(labels);
+        self.owner.extend(std::iter::repeat_n(episode, labels.len()));
+    }
+
+    /// Minibatch units under `mode`: decisions with a window, episodes with a carried state.
+    pub fn units(&self, mode: HistoryLen) -> usize {
+        match mode {
+            HistoryLen::Window(_) => self.len(),
+            HistoryLen::Full => self.episodes(),
+        }
+    }
+
+    /// Labelled decisions in unit `u` under `mode`.
+    pub fn unit_decisions(&self, mode: HistoryLen, u: usize) -> usize {
+        match mode {
+            HistoryLen::Window(_) => 1,
+            HistoryLen::Full => self.episode(u).1.len(),
+        }
+    }
+
+    /// Episode and step of decision `k`.
+    fn locate(&self, k: usize) -> (usize, usize) {
+        let e = self.owner[k] as usize;
+        (e, k - self.starts[e])
+    }
+
+    /// Length of each episode, in order.
+    fn lengths(&self) -> Vec<usize> {
+        (0..self.episodes()).map(|i| self.episode(i).1.len()).collect()
+    }
+
+    /// Rebuilds a dataset from its checkpoint form, refusing anything inconsistent.
+    fn from_parts(
+        width: usize,
+        steps: Vec<f32>,
+        labels: &[f32],
+        lengths: &[f32],
+        n_actions: usize,
+    ) -> Result<Self> {
+        let bad = |what: String| AgentsError::IncompatibleCheckpoint { what };
+        let as_int = |v: f32, below: f32| -> Result<u32> {
+            if v.is_finite() && v >= 0.0 && v.fract() == 0.0 && v < below {
+                Ok(v as u32)
+            } else {
+                Err(bad(format!("dataset value {v} is not an integer below {below}")))
+            }
+        };
+        if steps.len() != labels.len() * width {
+            return Err(bad(format!(
+                "dataset: {} history values for {} labels of width {width}",
+                steps.len(),
+                labels.len()
+            )));
+        }
+        let mut d = Dataset::new(width);
+        d.steps = steps;
+        d.labels = labels.iter().map(|&v| as_int(v, n_actions as f32)).collect::<Result<_>>()?;
+        let mut start = 0usize;
+        for (i, &len) in lengths.iter().enumerate() {
+            let len = as_int(len, 16_777_216.0)? as usize;
+            if len == 0 {
+                return Err(bad(format!("dataset episode {i} is empty")));
+            }
+            d.starts.push(start);
+            d.owner.extend(std::iter::repeat_n(i as u32, len));
+            start += len;
+        }
+        if start != d.labels.len() {
+            return Err(bad(format!(
+                "dataset episodes hold {start} decisions, the labels {}",
+                d.labels.len()
+            )));
+        }
+        Ok(d)
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Training: cross-entropy on the expert's labels
+// ---------------------------------------------------------------------------------------------
+
+/// Reusable buffers of [`bc_update`].
+#[derive(Debug, Default)]
+pub struct BcScratch {
+    x: Vec<f32>,
+    masks: Vec<f32>,
+    targets: Vec<usize>,
+    weights: Vec<f32>,
+}
+
+/// What one [`bc_update`] measured.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct BcStats {
+    /// Mean cross-entropy over the minibatch's labelled decisions.
+    pub loss: f32,
+    /// Fraction of them whose most likely action is the label.
+    pub accuracy: f32,
+    /// Gradient norm before clipping.
+    pub grad_norm: f32,
+    /// Labelled decisions in the minibatch.
+    pub decisions: usize,
+}
+
+/// One cross-entropy update of the learner on the dataset units `units` (decisions with
+/// [`HistoryLen::Window`], read as the window that ends at each; whole episodes with
+/// [`HistoryLen::Full`], with the loss on every step), clipped to `max_grad_norm` (0: no
+/// clip) and applied with `adam`.
+///
+/// # Panics
+/// If `units` is empty or holds a unit the dataset does not have.
+pub fn bc_update(
+    learner: &mut LstmPolicy,
+    adam: &mut Adam,
+    max_grad_norm: f32,
+    mode: HistoryLen,
+    dataset: &Dataset,
+    units: &[usize],
+    scratch: &mut BcScratch,
+) -> Result<BcStats> {
+    assert!(!units.is_empty(), "a minibatch needs at least one unit");
+    let width = dataset.width();
+    let s = scratch;
+    let (stats, decisions) = match mode {
+        HistoryLen::Window(n) => {
+            let windows: Vec<&[f32]> = units
+                .iter()
+                .map(|&k| {
+                    let (e, t) = dataset.locate(k);
+                    window_ending_at(dataset.episode(e).0, width, t, Some(n))
+                })
+                .collect();
+            let steps = windows.iter().map(|w| w.len() / width).max().unwrap_or(1);
+            let b = windows.len();
+            s.x.resize(steps * b * width, 0.0);
+            s.masks.resize(steps * b, 0.0);
+            let padded = write_batch(&windows, width, steps, &mut s.x, &mut s.masks);
+            s.targets.clear();
+            s.targets.extend(units.iter().map(|&k| dataset.labels[k] as usize));
+            let input =
+                SeqInput { x: &s.x, steps, batch: b, init: None, masks: padded.then_some(&s.masks[..]) };
+            (learner.bc_loss_and_grad(&input, HeadRows::Last, &s.targets, None), b)
+        }
+        HistoryLen::Full => {
+            let episodes: Vec<(&[f32], &[u32])> = units.iter().map(|&e| dataset.episode(e)).collect();
+            let windows: Vec<&[f32]> = episodes.iter().map(|(rows, _)| *rows).collect();
+            let steps = episodes.iter().map(|(_, l)| l.len()).max().unwrap_or(1);
+            let b = episodes.len();
+            s.x.resize(steps * b * width, 0.0);
+            s.masks.resize(steps * b, 0.0);
+            let padded = write_batch(&windows, width, steps, &mut s.x, &mut s.masks);
+            // Left-padded rows carry no label: weight 0 (their target is any valid class).
+            s.targets.clear();
+            s.targets.resize(steps * b, 0);
+            s.weights.clear();
+            s.weights.resize(steps * b, 0.0);
+            let mut decisions = 0;
+            for (bi, (_, labels)) in episodes.iter().enumerate() {
+                let first = steps - labels.len();
+                for (t, &y) in labels.iter().enumerate() {
+                    s.targets[(first + t) * b + bi] = y as usize;
+                    s.weights[(first + t) * b + bi] = 1.0;
+                }
+                decisions += labels.len();
+            }
+            let input =
+                SeqInput { x: &s.x, steps, batch: b, init: None, masks: padded.then_some(&s.masks[..]) };
+            (learner.bc_loss_and_grad(&input, HeadRows::All, &s.targets, Some(&s.weights)), decisions)
+        }
+    };
+    if !stats.loss.is_finite() {
+        return Err(AgentsError::Diverged { what: format!("the DAgger loss is {}", stats.loss) });
+    }
+    let net = learner.net_mut();
+    let clip = if max_grad_norm > 0.0 { max_grad_norm } else { f32::INFINITY };
+    let (grad_norm, coef) = clip_coefficient(&[net.grads()], clip);
+    let (params, grads) = net.params_and_grads();
+    adam.step_scaled(params, grads, coef);
+    Ok(BcStats { loss: stats.loss, accuracy: stats.accuracy, grad_norm, decisions })
+}
+
+// ---------------------------------------------------------------------------------------------
+// One iteration's rollouts
+// ---------------------------------------------------------------------------------------------
+
+/// What one episode of an iteration's rollout did, for logs and tests.
+#[derive(Clone, Debug, PartialEq)]
+pub struct EpisodeRecord {
+    /// The seed the episode was reset with.
+    pub seed: u64,
+    /// The executed actions.
+    pub actions: Vec<usize>,
+    /// The expert's label at each decision.
+    pub labels: Vec<usize>,
+    /// Whether the expert chose the executed action (else the learner did).
+    pub expert_acted: Vec<bool>,
+    /// The learner's logits at each decision where they were computed (every decision with
+    /// [`HistoryLen::Full`], the learner-controlled ones with a window), `None` elsewhere.
+    pub learner_logits: Vec<Option<Vec<f32>>>,
+    /// The undiscounted return.
+    pub ret: f32,
+    /// Whether the episode reached a terminal state (else it was truncated).
+    pub terminated: bool,
+}
+
+impl EpisodeRecord {
+    /// Whether the episode counts as a success (terminated with a positive return, the rule
+    /// of [`EvalStats`]).
+    pub fn success(&self) -> bool {
+        self.terminated && self.ret > 0.0
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// The trainer
+// ---------------------------------------------------------------------------------------------
+
+/// The metric names of [`Dagger`], in [`Trainer::take_metrics`] order.
+pub const METRICS: [&str; 12] = [
+    "losses/bc",
+    "losses/grad_norm",
+    "charts/bc_accuracy",
+    "charts/beta",
+    "charts/expert_fraction",
+    "charts/learner_agreement",
+    "charts/train_success",
+    "charts/train_episode_length",
+    "charts/dataset_steps",
+    "charts/iterations",
+    "charts/updates",
+    "charts/epochs",
+];
+
+/// Sums over the updates and rollout steps since the last [`Trainer::take_metrics`].
+#[derive(Clone, Copy, Debug, Default)]
+struct Sums {
+    updates: u64,
+    loss: f64,
+    accuracy: f64,
+    grad_norm: f64,
+    samples: u64,
+    steps: u64,
+    expert_steps: u64,
+    learner_steps: u64,
+    learner_agree: u64,
+    episodes: u64,
+    successes: u64,
+    lengths: u64,
+}
+
+/// The prefix of DAgger's tensors and counters in a checkpoint.
+pub const PREFIX: &str = "dagger";
+
+/// DAgger over environments `E` with the expert `X`.
+pub struct Dagger<E: Privileged, X: Expert<E>> {
+    config: DaggerConfig,
+    root: u64,
+    make_env: EnvFactory<E>,
+    expert: X,
+    envs: Vec<E>,
+    obs_dim: usize,
+    n_actions: usize,
+    max_steps: usize,
+    learner: LstmPolicy,
+    adam: Adam,
+    dataset: Dataset,
+    iteration: u64,
+    env_steps: u64,
+    updates: u64,
+    explore_rng: Pcg64,
+    act_rng: Pcg64,
+    batch_rng: Pcg64,
+    last_beta: f64,
+    sums: Sums,
+    scratch: LearnerScratch,
+    bc_scratch: BcScratch,
+    perm: Vec<usize>,
+}
+
+impl<E: Privileged, X: Expert<E>> std::fmt::Debug for Dagger<E, X> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Dagger")
+            .field("config", &self.config)
+            .field("root", &self.root)
+            .field("iteration", &self.iteration)
+            .field("env_steps", &self.env_steps)
+            .field("dataset", &self.dataset.len())
+            .finish_non_exhaustive()
+    }
+}
+
+impl<E, X> Dagger<E, X>
+where
+    E: Privileged + Send,
+    E::Obs: Send,
+    X: Expert<E>,
+{
+    /// A fresh run: the learner initialised from `seed::rng(root, &[INIT])`, an empty dataset.
+    pub fn new(config: DaggerConfig, root: u64, make_env: EnvFactory<E>, expert: X) -> Result<Self> {
+        config.validate()?;
+        let envs: Vec<E> = (0..config.episodes_per_iter).map(|_| make_env()).collect();
+        let spec = envs[0].spec();
+        if spec.obs_dim == 0 || spec.n_actions == 0 {
+            return Err(invalid(format!(
+                "the environment has {} features and {} actions",
+                spec.obs_dim, spec.n_actions
+            )));
+        }
+        let shape = config.shape(spec.obs_dim, spec.n_actions);
+        let learner = LstmPolicy::new(&shape, &mut seed::rng(root, &[seed::streams::INIT]), Backend::Auto)?;
+        let adam = Adam::new(
+            AdamConfig { lr: config.lr, ..AdamConfig::default() },
+            learner.net().params().as_slice().len(),
+        )?;
+        Ok(Self {
+            dataset: Dataset::new(step_width(spec.obs_dim, spec.n_actions)),
+            config,
+            root,
+            make_env,
+            expert,
+            envs,
+            obs_dim: spec.obs_dim,
+            n_actions: spec.n_actions,
+            max_steps: spec.max_steps,
+            learner,
+            adam,
+            iteration: 0,
+            env_steps: 0,
+            updates: 0,
+            explore_rng: seed::rng(root, &[seed::streams::EXPLORE]),
+            act_rng: seed::rng(root, &[seed::streams::ACT]),
+            batch_rng: seed::rng(root, &[seed::streams::BATCH]),
+            last_beta: f64::NAN,
+            sums: Sums::default(),
+            scratch: LearnerScratch::default(),
+            bc_scratch: BcScratch::default(),
+            perm: Vec::new(),
+        })
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &DaggerConfig {
+        &self.config
+    }
+
+    /// The expert.
+    pub fn expert(&self) -> &X {
+        &self.expert
+    }
+
+    /// The learner.
+    pub fn learner(&self) -> &LstmPolicy {
+        &self.learner
+    }
+
+    /// The aggregated dataset.
+    pub fn dataset(&self) -> &Dataset {
+        &self.dataset
+    }
+
+    /// Iterations completed.
+    pub fn iteration(&self) -> u64 {
+        self.iteration
+    }
+
+    /// The seed of episode `j` of iteration `i`.
+    pub fn episode_seed(&self, i: u64, j: usize) -> u64 {
+        seed::derive(self.root, &[seed::streams::ENV, i, j as u64])
+    }
+
+    /// One DAgger iteration: the rollouts of the mixture with this iteration's β, aggregation
+    /// into the dataset, then training on the whole dataset. Returns what each episode did.
+    pub fn iterate(&mut self) -> Result<Vec<EpisodeRecord>> {
+        let beta = self.config.beta.beta(self.iteration);
+        let records = self.collect(beta)?;
+        self.train_on_dataset()?;
+        self.last_beta = beta;
+        self.iteration += 1;
+        Ok(records)
+    }
+
+    /// Plays this iteration's episodes with the mixture `β·expert + (1 − β)·learner`,
+    /// labelling every visited state with the expert's action, and appends them to the
+    /// dataset.
+    fn collect(&mut self, beta: f64) -> Result<Vec<EpisodeRecord>> {
+        let n = self.config.episodes_per_iter;
+        let (obs_dim, n_actions, hidden) = (self.obs_dim, self.n_actions, self.config.hidden);
+        let mode = self.config.history;
+        let mut feats = vec![0.0f32; obs_dim];
+        let mut obs: Vec<E::Obs> = Vec::with_capacity(n);
+        let mut memories: Vec<LearnerMemory> = Vec::with_capacity(n);
+        let mut records: Vec<EpisodeRecord> = Vec::with_capacity(n);
+        for j in 0..n {
+            let seed = self.episode_seed(self.iteration, j);
+            let o = self.envs[j].reset(Some(seed)).map_err(AgentsError::env)?;
+            o.write_features(&mut feats);
+            memories.push(LearnerMemory::new(&feats, n_actions, hidden, self.max_steps + 1));
+            obs.push(o);
+            records.push(EpisodeRecord {
+                seed,
+                actions: Vec::new(),
+                labels: Vec::new(),
+                expert_acted: Vec::new(),
+                learner_logits: Vec::new(),
+                ret: 0.0,
+                terminated: false,
+            });
+        }
+        let mut active: Vec<usize> = (0..n).collect();
+        let mut labels = Vec::with_capacity(n);
+        let mut expert_acts = Vec::with_capacity(n);
+        let mut learner_rows = Vec::with_capacity(n);
+        let mut finished = vec![false; n];
+        while !active.is_empty() {
+            // The expert labels the state every running episode is in.
+            let states: Vec<(&E, &E::Obs)> = active.iter().map(|&j| (&self.envs[j], &obs[j])).collect();
+            labels.clear();
+            labels.resize(active.len(), 0);
+            self.expert.label(&states, &mut labels)?;
+            drop(states);
+            // The mixture's coin, one per running episode and step.
+            expert_acts.clear();
+            expert_acts.extend(active.iter().map(|_| seed::unit_f64(&mut self.explore_rng) < beta));
+            // The learner decides where it acts; with a carried state it must also read every
+            // step the expert controls, so that its state is the one it would have alone.
+            learner_rows.clear();
+            learner_rows.extend((0..active.len()).filter(|&k| !expert_acts[k] || mode == HistoryLen::Full));
+            let logits = {
+                let mut selected = vec![false; n];
+                for &k in &learner_rows {
+                    selected[active[k]] = true;
+                }
+                let mut rows: Vec<&mut LearnerMemory> =
+                    memories.iter_mut().enumerate().filter(|(j, _)| selected[*j]).map(|(_, m)| m).collect();
+                // `rows` is in episode order, as is `learner_rows` (active is sorted).
+                learner_logits(&mut self.learner, mode, &mut rows, &mut self.scratch).to_vec()
+            };
+            let mut next_learner = 0usize;
+            for (k, &j) in active.iter().enumerate() {
+                let row_logits = if learner_rows.get(next_learner) == Some(&k) {
+                    next_learner += 1;
+                    Some(&logits[(next_learner - 1) * n_actions..next_learner * n_actions])
+                } else {
+                    None
+                };
+                let action = if expert_acts[k] {
+                    labels[k]
+                } else {
+                    let z = row_logits
+                        .ok_or_else(|| invalid("internal: no learner logits for a learner step"))?;
+                    let a = choose(z, self.config.rollout_greedy, &mut self.act_rng)?;
+                    self.sums.learner_steps += 1;
+                    self.sums.learner_agree += u64::from(a == labels[k]);
+                    a
+                };
+                self.sums.expert_steps += u64::from(expert_acts[k]);
+                let rec = &mut records[j];
+                rec.actions.push(action);
+                rec.labels.push(labels[k]);
+                rec.expert_acted.push(expert_acts[k]);
+                rec.learner_logits.push(row_logits.map(<[f32]>::to_vec));
+                let step = self.envs[j].step(action).map_err(AgentsError::env)?;
+                rec.ret += step.reward;
+                if !step.done() {
+                    step.obs.write_features(&mut feats);
+                    memories[j].push(action, &feats);
+                    obs[j] = step.obs;
+                } else {
+                    rec.terminated = step.terminated;
+                    finished[j] = true;
+                    let len = rec.labels.len();
+                    let rows = &memories[j].history().steps()[..len * self.dataset.width()];
+                    let labels: Vec<u32> = rec.labels.iter().map(|&a| a as u32).collect();
+                    self.dataset.push(rows, &labels);
+                    self.sums.episodes += 1;
+                    self.sums.successes += u64::from(rec.success());
+                    self.sums.lengths += len as u64;
+                }
+            }
+            self.sums.steps += active.len() as u64;
+            self.env_steps += active.len() as u64;
+            active.retain(|&j| !finished[j]);
+        }
+        Ok(records)
+    }
+
+    /// Trains the learner on the whole dataset for [`DaggerConfig::updates_for`] minibatches.
+    fn train_on_dataset(&mut self) -> Result<()> {
+        let updates = self.config.updates_for(self.dataset.len());
+        let mode = self.config.history;
+        let units = self.dataset.units(mode);
+        // A fresh permutation of the units each iteration, reshuffled when exhausted.
+        self.perm.clear();
+        self.perm.extend(0..units);
+        shuffle(&mut self.perm, &mut self.batch_rng);
+        let mut cursor = 0usize;
+        let mut batch = Vec::new();
+        for _ in 0..updates {
+            batch.clear();
+            let mut decisions = 0usize;
+            while decisions < self.config.batch_size && batch.len() < units {
+                if cursor == units {
+                    shuffle(&mut self.perm, &mut self.batch_rng);
+                    cursor = 0;
+                }
+                let u = self.perm[cursor];
+                cursor += 1;
+                decisions += self.dataset.unit_decisions(mode, u);
+                batch.push(u);
+            }
+            let stats = bc_update(
+                &mut self.learner,
+                &mut self.adam,
+                self.config.max_grad_norm,
+                mode,
+                &self.dataset,
+                &batch,
+                &mut self.bc_scratch,
+            )?;
+            self.updates += 1;
+            let s = &mut self.sums;
+            s.updates += 1;
+            s.loss += f64::from(stats.loss);
+            s.accuracy += f64::from(stats.accuracy);
+            s.grad_norm += f64::from(stats.grad_norm);
+            s.samples += stats.decisions as u64;
+        }
+        Ok(())
+    }
+}
+
+/// Fisher–Yates with [`seed::below`] (depends only on the stream's `next_u64`).
+fn shuffle(v: &mut [usize], rng: &mut Pcg64) {
+    for i in (1..v.len()).rev() {
+        let j = seed::below(rng, (i + 1) as u64) as usize;
+        v.swap(i, j);
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Evaluation: the learner alone
+// ---------------------------------------------------------------------------------------------
+
+/// Plays evaluation episodes with the learner alone, on any environment (it needs no
+/// privileged information: the real robot would do), reading the same [`LearnerMemory`]
+/// inputs as in training; the seeding rule is [`Trainer::evaluate`]'s.
+pub fn evaluate_learner<E: Env>(
+    learner: &mut LstmPolicy,
+    mode: HistoryLen,
+    make_env: &dyn Fn() -> E,
+    episodes: u64,
+    seed: u64,
+    greedy: bool,
+) -> Result<EvalStats> {
+    let n_actions = learner.net().config().heads[0].d_out;
+    let hidden = learner.net().config().hidden;
+    // Keyed by episode, not by row: rows are reordered when the batch shrinks at the end.
+    // The value is the memory and the action just chosen (pushed with the next observation).
+    let mut memories: HashMap<u64, (LearnerMemory, usize)> = HashMap::new();
+    let mut scratch = LearnerScratch::default();
+    let mut feats = Vec::new();
+    evaluate_batched(make_env, episodes, seed, 64, |batch, out| {
+        let rows = batch.envs.len();
+        let spec = batch.envs[0].spec();
+        feats.resize(spec.obs_dim, 0.0);
+        let mut current: Vec<(u64, LearnerMemory)> = Vec::with_capacity(rows);
+        for j in 0..rows {
+            batch.obs[j].write_features(&mut feats);
+            let id = batch.episode[j];
+            let memory = if batch.first_step[j] {
+                LearnerMemory::new(&feats, n_actions, hidden, spec.max_steps + 1)
+            } else {
+                let (mut m, last) = memories
+                    .remove(&id)
+                    .ok_or_else(|| invalid(format!("internal: evaluation episode {id} lost its memory")))?;
+                m.push(last, &feats);
+                m
+            };
+            current.push((id, memory));
+        }
+        // Whatever is left belongs to episodes that ended.
+        memories.clear();
+        let mut refs: Vec<&mut LearnerMemory> = current.iter_mut().map(|(_, m)| m).collect();
+        let logits = learner_logits(learner, mode, &mut refs, &mut scratch);
+        for (j, o) in out.iter_mut().enumerate() {
+            *o = choose(&logits[j * n_actions..(j + 1) * n_actions], greedy, &mut batch.rngs[j])?;
+        }
+        for ((id, m), &a) in current.into_iter().zip(out.iter()) {
+            memories.insert(id, (m, a));
+        }
+        Ok(())
+    })
+}
+
+impl<E, X> Trainer for Dagger<E, X>
+where
+    E: Privileged + Send,
+    E::Obs: Send,
+    X: Expert<E>,
+{
+    fn threads(&self) -> usize {
+        1
+    }
+
+    fn env_steps(&self) -> u64 {
+        self.env_steps
+    }
+
+    fn train_until(&mut self, target: u64, progress: &mut dyn FnMut(u64)) -> Result<()> {
+        while self.env_steps < target {
+            self.iterate()?;
+            progress(self.env_steps);
+        }
+        Ok(())
+    }
+
+    fn evaluate(&mut self, episodes: u64, seed: u64, greedy: bool) -> Result<EvalStats> {
+        evaluate_learner(&mut self.learner, self.config.history, &*self.make_env, episodes, seed, greedy)
+    }
+
+    fn metric_names(&self) -> Vec<String> {
+        METRICS.iter().map(|s| s.to_string()).collect()
+    }
+
+    fn take_metrics(&mut self) -> Vec<f64> {
+        let s = std::mem::take(&mut self.sums);
+        let ratio = |a: f64, b: u64| if b > 0 { a / b as f64 } else { f64::NAN };
+        vec![
+            ratio(s.loss, s.updates),
+            ratio(s.grad_norm, s.updates),
+            ratio(s.accuracy, s.updates),
+            self.last_beta,
+            ratio(s.expert_steps as f64, s.steps),
+            ratio(s.learner_agree as f64, s.learner_steps),
+            ratio(s.successes as f64, s.episodes),
+            ratio(s.lengths as f64, s.episodes),
+            self.dataset.len() as f64,
+            self.iteration as f64,
+            s.updates as f64,
+            ratio(s.samples as f64, self.dataset.len() as u64),
+        ]
+    }
+
+    fn checkpoint(&self) -> Result<Checkpoint> {
+        let mut ck = Checkpoint::new();
+        ck.manifest.config = serde_json::to_value(&self.config)?;
+        let params = self.learner.net().params();
+        ck.put_params(&format!("{PREFIX}/learner"), params);
+        ck.put_optimizer(&format!("{PREFIX}/adam"), &self.adam, params);
+        // The dataset itself (a few MB at this domain's budgets, see docs/algorithms/dagger.md):
+        // rebuilding it by replay would need the expert to relabel every state.
+        let d = &self.dataset;
+        ck.put_tensor(&format!("{PREFIX}/dataset/steps"), &[d.len(), d.width()], &d.steps);
+        let labels: Vec<f32> = d.labels.iter().map(|&y| y as f32).collect();
+        ck.put_tensor(&format!("{PREFIX}/dataset/labels"), &[labels.len()], &labels);
+        let lengths: Vec<f32> = d.lengths().iter().map(|&l| l as f32).collect();
+        ck.put_tensor(&format!("{PREFIX}/dataset/lengths"), &[lengths.len()], &lengths);
+        let c = &mut ck.manifest.counters;
+        c.insert("env_steps".into(), self.env_steps);
+        c.insert(format!("{PREFIX}/iteration"), self.iteration);
+        c.insert(format!("{PREFIX}/updates"), self.updates);
+        c.insert(format!("{PREFIX}/root_seed"), self.root);
+        c.insert(format!("{PREFIX}/width"), d.width() as u64);
+        ck.put_rng(&format!("{PREFIX}/explore"), &self.explore_rng);
+        ck.put_rng(&format!("{PREFIX}/act"), &self.act_rng);
+        ck.put_rng(&format!("{PREFIX}/batch"), &self.batch_rng);
+        Ok(ck)
+    }
+
+    fn restore(&mut self, ck: &Checkpoint) -> Result<()> {
+        let counter = |name: String| -> Result<u64> {
+            ck.manifest.counters.get(&name).copied().ok_or_else(|| AgentsError::IncompatibleCheckpoint {
+                what: format!("counter {name} is missing"),
+            })
+        };
+        let root = counter(format!("{PREFIX}/root_seed"))?;
+        if root != self.root {
+            return Err(AgentsError::IncompatibleCheckpoint {
+                what: format!("saved by a run with seed {root}, this run has seed {}", self.root),
+            });
+        }
+        let width = counter(format!("{PREFIX}/width"))?;
+        if width != self.dataset.width() as u64 {
+            return Err(AgentsError::IncompatibleCheckpoint {
+                what: format!("history rows are {width} wide there, {} here", self.dataset.width()),
+            });
+        }
+        // Read everything before changing anything, so that a refused checkpoint leaves the
+        // trainer as it was.
+        let mut params = self.learner.net().params().clone();
+        ck.load_params(&format!("{PREFIX}/learner"), &mut params)?;
+        let mut adam = self.adam.clone();
+        ck.load_optimizer(&format!("{PREFIX}/adam"), &mut adam, &params)?;
+        let (shape, steps) = ck.tensor(&format!("{PREFIX}/dataset/steps"))?;
+        if shape.len() != 2 || shape[1] != self.dataset.width() {
+            return Err(AgentsError::IncompatibleCheckpoint {
+                what: format!("dataset steps have shape {shape:?}"),
+            });
+        }
+        let (_, labels) = ck.tensor(&format!("{PREFIX}/dataset/labels"))?;
+        let (_, lengths) = ck.tensor(&format!("{PREFIX}/dataset/lengths"))?;
+        let dataset = Dataset::from_parts(self.dataset.width(), steps, &labels, &lengths, self.n_actions)?;
+        let explore = ck.rng(&format!("{PREFIX}/explore"))?;
+        let act = ck.rng(&format!("{PREFIX}/act"))?;
+        let batch = ck.rng(&format!("{PREFIX}/batch"))?;
+        let env_steps = counter("env_steps".into())?;
+        let iteration = counter(format!("{PREFIX}/iteration"))?;
+        let updates = counter(format!("{PREFIX}/updates"))?;
+        self.learner.net_mut().params_mut().copy_from(&params);
+        self.adam = adam;
+        self.dataset = dataset;
+        self.explore_rng = explore;
+        self.act_rng = act;
+        self.batch_rng = batch;
+        self.env_steps = env_steps;
+        self.iteration = iteration;
+        self.updates = updates;
+        self.last_beta = if iteration > 0 { self.config.beta.beta(iteration - 1) } else { f64::NAN };
+        self.sums = Sums::default();
+        Ok(())
+    }
+}

@@ -1,0 +1,305 @@
+//! DAgger on a task where only memory helps (cue recall): it recovers the expert with a
+//! window or a carried state, cannot with a window shorter than the delay, labels exactly the
+//! states it visited, gives the learner on expert-controlled steps the history it would have
+//! built alone, is bit-reproducible from one seed, and resumes exactly from a checkpoint.
+
+mod cue_recall;
+
+use agents::Checkpoint;
+use agents::dagger::{
+    BetaSchedule, Dagger, DaggerConfig, EpisodeRecord, LearnerMemory, LearnerScratch, learner_logits,
+};
+use agents::history::{History, HistoryLen};
+use agents::nn::HeadRows;
+use agents::trainer::Trainer;
+use agents::{LstmPolicy, SeqInput};
+use cue_recall::{CueExpert, CueRecall, expert_action};
+use rl_core::{Env, Observation, Privileged};
+
+const N_CUES: usize = 4;
+const DELAY: usize = 5;
+
+fn small(history: HistoryLen) -> DaggerConfig {
+    DaggerConfig {
+        history,
+        hidden: 32,
+        head_hidden: vec![32],
+        episodes_per_iter: 32,
+        epochs_per_iter: 4.0,
+        max_updates_per_iter: 60,
+        batch_size: 64,
+        lr: 3e-3,
+        ..DaggerConfig::default()
+    }
+}
+
+fn trainer(config: DaggerConfig, seed: u64) -> Dagger<CueRecall, CueExpert> {
+    Dagger::new(config, seed, Box::new(|| CueRecall::new(N_CUES, DELAY)), CueExpert::default()).unwrap()
+}
+
+/// Trains until the greedy learner solves 200 episodes or `max_iterations` pass; returns the
+/// greedy success over 1,000 fresh episodes and the iterations used.
+fn learn(config: DaggerConfig, seed: u64, max_iterations: u64) -> (f64, u64) {
+    let mut t = trainer(config, seed);
+    while t.iteration() < max_iterations {
+        t.iterate().unwrap();
+        if t.iteration() % 5 == 0 && t.evaluate(200, 77, true).unwrap().success_rate == 1.0 {
+            break;
+        }
+    }
+    (t.evaluate(1000, 1234, true).unwrap().success_rate, t.iteration())
+}
+
+#[test]
+fn recovers_the_expert_from_a_16_step_window() {
+    let started = std::time::Instant::now();
+    let (success, iterations) = learn(small(HistoryLen::Window(16)), 1, 60);
+    assert!(
+        success >= 0.99,
+        "success {success} after {iterations} iterations ({:.1} s)",
+        started.elapsed().as_secs_f64()
+    );
+}
+
+#[test]
+fn recovers_the_expert_with_a_carried_state() {
+    let (success, iterations) = learn(small(HistoryLen::Full), 2, 60);
+    assert!(success >= 0.99, "success {success} after {iterations} iterations");
+}
+
+#[test]
+fn a_window_shorter_than_the_delay_stays_at_chance() {
+    // The query is 6 steps after the cue: a 3-step window never holds both, so no amount of
+    // data helps (what the window tests measure is memory, not luck).
+    let (success, _) = learn(small(HistoryLen::Window(3)), 1, 10);
+    assert!(success < 0.4, "success {success} with a window that cannot hold the cue");
+}
+
+/// Replays a recorded episode: the privileged vector before every decision, and the history
+/// the learner builds from the observations and the executed actions alone.
+fn replay(record: &EpisodeRecord) -> (Vec<Vec<f32>>, History) {
+    let mut env = CueRecall::new(N_CUES, DELAY);
+    let spec = env.spec();
+    let mut feats = vec![0.0; spec.obs_dim];
+    env.reset(Some(record.seed)).unwrap().write_features(&mut feats);
+    let mut history = History::new(spec.obs_dim, spec.n_actions, spec.max_steps + 1);
+    history.reset(&feats);
+    let mut privileged = Vec::new();
+    for (t, &a) in record.actions.iter().enumerate() {
+        let mut p = vec![0.0; env.privileged_dim()];
+        env.write_privileged(&mut p);
+        privileged.push(p);
+        let step = env.step(a).unwrap();
+        if t + 1 < record.actions.len() {
+            assert!(!step.done(), "the replay ended early");
+            step.obs.write_features(&mut feats);
+            history.push(a, &feats);
+        } else {
+            assert!(step.done(), "the replay did not end where the record did");
+        }
+    }
+    (privileged, history)
+}
+
+#[test]
+fn labels_are_the_experts_actions_at_exactly_the_visited_states() {
+    let mut t = Dagger::new(
+        DaggerConfig { episodes_per_iter: 8, ..small(HistoryLen::Window(16)) },
+        9,
+        Box::new(|| CueRecall::new(N_CUES, DELAY)),
+        CueExpert { record: true, ..CueExpert::default() },
+    )
+    .unwrap();
+    // Iteration 0 is the expert alone (β = 1), iteration 1 a mixture (β = 0.5).
+    let mut all = Vec::new();
+    for _ in 0..2 {
+        let queries_before = expert_queries(&t);
+        let records = t.iterate().unwrap();
+        let queries = t.expert().queries[queries_before..].to_vec();
+        // The lock-step order of the queries: step by step, the running episodes in order.
+        let replays: Vec<_> = records.iter().map(replay).collect();
+        let longest = records.iter().map(|r| r.actions.len()).max().unwrap();
+        let mut expected = Vec::new();
+        for step in 0..longest {
+            for (privileged, _) in &replays {
+                if let Some(p) = privileged.get(step) {
+                    expected.push(p.clone());
+                }
+            }
+        }
+        assert_eq!(queries, expected, "the expert was asked about other states than those visited");
+        for (r, (privileged, _)) in records.iter().zip(&replays) {
+            let want: Vec<usize> = privileged.iter().map(|p| expert_action(p)).collect();
+            assert_eq!(r.labels, want);
+            for (k, &acted) in r.expert_acted.iter().enumerate() {
+                if acted {
+                    assert_eq!(r.actions[k], r.labels[k], "an expert step executed another action");
+                }
+            }
+        }
+        all.extend(records);
+    }
+    assert!(all.iter().flat_map(|r| &r.expert_acted).any(|&e| !e), "the learner never acted");
+    // The dataset holds every episode of both iterations, in order, with those labels.
+    let d = t.dataset();
+    assert_eq!(d.episodes(), all.len());
+    for (i, r) in all.iter().enumerate() {
+        let labels: Vec<usize> = d.episode(i).1.iter().map(|&y| y as usize).collect();
+        assert_eq!(labels, r.labels);
+    }
+}
+
+fn expert_queries(t: &Dagger<CueRecall, CueExpert>) -> usize {
+    t.expert().queries.len()
+}
+
+/// The learner's logits at the last step of `history` when it has read only that history,
+/// the way training reads it.
+fn logits_alone(learner: &mut LstmPolicy, mode: HistoryLen, history: &[f32], width: usize) -> Vec<f32> {
+    let window = match mode {
+        HistoryLen::Window(n) => &history[history.len().saturating_sub(n * width)..],
+        HistoryLen::Full => history,
+    };
+    let input = SeqInput { x: window, steps: window.len() / width, batch: 1, init: None, masks: None };
+    learner.logits(&input, HeadRows::Last).to_vec()
+}
+
+#[test]
+fn on_expert_steps_the_learner_reads_the_history_it_would_have_built_alone() {
+    for mode in [HistoryLen::Full, HistoryLen::Window(4)] {
+        let mut t = trainer(DaggerConfig { episodes_per_iter: 8, ..small(mode) }, 4);
+        t.iterate().unwrap(); // β = 1: the expert alone
+        let mut before = t.learner().clone();
+        let records = t.iterate().unwrap(); // β = 0.5: both act
+        let d = t.dataset();
+        let width = d.width();
+        let first = d.episodes() - records.len();
+        let (mut expert_steps, mut checked) = (0, 0);
+        for (i, r) in records.iter().enumerate() {
+            let (_, history) = replay(r);
+            // The rows stored for training are exactly the history built from observations and
+            // executed actions, whoever chose them.
+            assert_eq!(d.episode(first + i).0, history.steps(), "{mode:?}: episode {i}");
+            for (k, z) in r.learner_logits.iter().enumerate() {
+                expert_steps += usize::from(r.expert_acted[k]);
+                let Some(z) = z else { continue };
+                let want = logits_alone(&mut before, mode, &history.steps()[..(k + 1) * width], width);
+                for (a, b) in z.iter().zip(&want) {
+                    assert!(
+                        (a - b).abs() <= 1e-5 * (1.0 + b.abs()),
+                        "{mode:?}: episode {i}, step {k}: {z:?} vs {want:?}"
+                    );
+                }
+                checked += 1;
+            }
+        }
+        assert!(expert_steps > 0 && checked > 0, "{mode:?}: nothing was checked");
+        if mode == HistoryLen::Full {
+            // With a carried state the learner reads every step, expert-controlled ones too.
+            let all: usize = records.iter().map(|r| r.actions.len()).sum();
+            assert_eq!(checked, all);
+        }
+    }
+}
+
+#[test]
+fn the_carried_state_is_the_one_built_from_the_history_alone() {
+    // A memory fed step by step (what acting does) against one forward pass over the same
+    // history (what training does), on an untrained but perturbed network.
+    let t = trainer(small(HistoryLen::Full), 3);
+    let mut learner = t.learner().clone();
+    let mut rng = rl_core::seed::rng(8, &[]);
+    for p in learner.net_mut().params_mut().as_mut_slice() {
+        *p += 0.3 * (rl_core::seed::unit_f32(&mut rng) - 0.5);
+    }
+    let obs = |t: usize| vec![(t % 3) as f32 * 0.5, 0.0, 1.0, 0.0, (t % 2) as f32];
+    let mut m = LearnerMemory::new(&obs(0), N_CUES, 32, 16);
+    let mut scratch = LearnerScratch::default();
+    for step in 0..10 {
+        if step > 0 {
+            m.push(step % N_CUES, &obs(step));
+        }
+        let got = learner_logits(&mut learner, HistoryLen::Full, &mut [&mut m], &mut scratch).to_vec();
+        let width = m.history().width();
+        let want = logits_alone(&mut learner, HistoryLen::Full, m.history().steps(), width);
+        for (a, b) in got.iter().zip(&want) {
+            assert!((a - b).abs() <= 1e-5 * (1.0 + b.abs()), "step {step}: {got:?} vs {want:?}");
+        }
+    }
+}
+
+fn bits(t: &Dagger<CueRecall, CueExpert>) -> Vec<u32> {
+    t.learner().net().params().as_slice().iter().map(|x| x.to_bits()).collect()
+}
+
+#[test]
+fn one_seed_gives_the_same_bits() {
+    let run = |seed| {
+        let mut t = trainer(small(HistoryLen::Window(16)), seed);
+        t.train_until(600, &mut |_| {}).unwrap();
+        let m: Vec<u64> = t.take_metrics().iter().map(|v| v.to_bits()).collect();
+        (bits(&t), m, t.evaluate(100, 3, false).unwrap(), t.dataset().clone())
+    };
+    let (a, b) = (run(5), run(5));
+    assert!(a == b, "two runs from seed 5 differ");
+    assert_ne!(a.0, run(6).0, "another seed gives the same weights");
+}
+
+#[test]
+fn resumes_exactly_from_a_checkpoint() {
+    for mode in [HistoryLen::Window(16), HistoryLen::Full] {
+        let config = DaggerConfig { beta: BetaSchedule::Linear { rounds: 3 }, ..small(mode) };
+        let mut straight = trainer(config.clone(), 11);
+        for _ in 0..3 {
+            straight.iterate().unwrap();
+        }
+        let mut first = trainer(config.clone(), 11);
+        for _ in 0..2 {
+            first.iterate().unwrap();
+        }
+        let bytes = first.checkpoint().unwrap().to_bytes().unwrap();
+        drop(first);
+        let mut resumed = trainer(config.clone(), 11);
+        resumed.restore(&Checkpoint::from_bytes(&bytes).unwrap()).unwrap();
+        assert_eq!(resumed.iteration(), 2);
+        resumed.iterate().unwrap();
+        assert_eq!(bits(&resumed), bits(&straight), "{mode:?}: weights differ after resuming");
+        assert_eq!(resumed.dataset(), straight.dataset());
+        assert_eq!(resumed.env_steps(), straight.env_steps());
+        // A checkpoint of another run is refused and leaves the trainer as it was.
+        let mut other = trainer(config, 12);
+        let before = bits(&other);
+        assert!(other.restore(&Checkpoint::from_bytes(&bytes).unwrap()).is_err());
+        assert_eq!(bits(&other), before);
+    }
+}
+
+#[test]
+fn a_fresh_checkpoint_with_an_empty_dataset_round_trips() {
+    let t = trainer(small(HistoryLen::Window(16)), 1);
+    let bytes = t.checkpoint().unwrap().to_bytes().unwrap();
+    let mut u = trainer(small(HistoryLen::Window(16)), 1);
+    u.restore(&Checkpoint::from_bytes(&bytes).unwrap()).unwrap();
+    assert!(u.dataset().is_empty());
+}
+
+#[test]
+fn metrics_follow_the_schedule() {
+    let mut t = trainer(small(HistoryLen::Window(16)), 1);
+    let names = t.metric_names();
+    let at = |n: &str| names.iter().position(|m| m == n).unwrap();
+    t.iterate().unwrap();
+    let m = t.take_metrics();
+    assert_eq!(m.len(), names.len());
+    assert_eq!(m[at("charts/beta")], 1.0);
+    assert_eq!(m[at("charts/expert_fraction")], 1.0);
+    assert!(m[at("charts/learner_agreement")].is_nan(), "the learner did not act at β = 1");
+    assert_eq!(m[at("charts/dataset_steps")], t.dataset().len() as f64);
+    assert_eq!(t.dataset().len() as u64, t.env_steps(), "every step is a labelled decision");
+    t.iterate().unwrap();
+    let m = t.take_metrics();
+    assert_eq!(m[at("charts/beta")], 0.5);
+    let f = m[at("charts/expert_fraction")];
+    assert!((0.35..0.65).contains(&f), "expert fraction {f} at β = 0.5");
+    assert!(m[at("charts/learner_agreement")].is_finite());
+}
