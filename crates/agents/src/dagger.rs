@@ -23,7 +23,23 @@
 //! ground truth (the real robot) cannot host one; the learner's acting function takes
 //! `&mut [&mut LearnerMemory]`, and a [`LearnerMemory`] is built from observation features and
 //! actions only, so nothing the learner reads can carry the bumps, the belief or the state.
-//! The dataset holds exactly those history rows and the labels.
+//! The dataset holds exactly those history rows and the labels. The compiler enforces the
+//! first half:
+//!
+//! ```compile_fail
+//! // An environment that is only an `Env` (the real robot) cannot host an expert: the bound
+//! // `E: Privileged` is not satisfied.
+//! fn host<E: rl_core::Env, X: agents::dagger::Expert<E>>() {}
+//! ```
+//!
+//! whereas a simulator that implements [`Privileged`] can:
+//!
+//! ```
+//! fn host<E: rl_core::Privileged, X: agents::dagger::Expert<E>>() {}
+//! ```
+//!
+//! while the learner can be evaluated on any `Env`, privileged or not
+//! ([`evaluate_learner`]).
 //!
 //! With [`HistoryLen::Window`] the learner reads the last `n` steps from a zero state at every
 //! decision (the paper's n = 16); training cuts the same windows from the stored episodes and
@@ -1177,5 +1193,83 @@ where
         self.last_beta = if iteration > 0 { self.config.beta.beta(iteration - 1) } else { f64::NAN };
         self.sums = Sums::default();
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn beta_schedules_start_at_one_and_fall_as_documented() {
+        let e = BetaSchedule::Exponential { p: 0.5 };
+        assert_eq!([e.beta(0), e.beta(1), e.beta(2), e.beta(3)], [1.0, 0.5, 0.25, 0.125]);
+        assert_eq!(BetaSchedule::Exponential { p: 0.0 }.beta(0), 1.0);
+        let l = BetaSchedule::Linear { rounds: 4 };
+        assert_eq!([l.beta(0), l.beta(1), l.beta(2), l.beta(4), l.beta(9)], [1.0, 0.75, 0.5, 0.0, 0.0]);
+        let f = BetaSchedule::FirstOnly;
+        assert_eq!([f.beta(0), f.beta(1), f.beta(7)], [1.0, 0.0, 0.0]);
+        let json = serde_json::to_string(&e).unwrap();
+        assert_eq!(json, r#"{"kind":"exponential","p":0.5}"#);
+        assert_eq!(serde_json::from_str::<BetaSchedule>(r#"{"kind":"first_only"}"#).unwrap(), f);
+    }
+
+    #[test]
+    fn validation_names_the_field() {
+        let check = |c: DaggerConfig, field: &str| {
+            let e = c.validate().unwrap_err().to_string();
+            assert!(e.contains(field), "{e:?} does not name {field}");
+        };
+        let d = DaggerConfig::default;
+        d().validate().unwrap();
+        check(DaggerConfig { history: HistoryLen::Window(0), ..d() }, "dagger.history");
+        check(DaggerConfig { hidden: 0, ..d() }, "dagger.hidden");
+        check(DaggerConfig { episodes_per_iter: 0, ..d() }, "dagger.episodes_per_iter");
+        check(DaggerConfig { batch_size: 0, ..d() }, "dagger.batch_size");
+        check(DaggerConfig { max_updates_per_iter: 0, ..d() }, "dagger.max_updates_per_iter");
+        check(DaggerConfig { head_hidden: vec![8, 0], ..d() }, "dagger.head_hidden[1]");
+        check(DaggerConfig { beta: BetaSchedule::Exponential { p: 1.5 }, ..d() }, "dagger.beta.p");
+        check(DaggerConfig { beta: BetaSchedule::Linear { rounds: 0 }, ..d() }, "dagger.beta.rounds");
+        check(DaggerConfig { epochs_per_iter: f64::NAN, ..d() }, "dagger.epochs_per_iter");
+        check(DaggerConfig { lr: -1.0, ..d() }, "dagger.lr");
+        check(DaggerConfig { max_grad_norm: f32::INFINITY, ..d() }, "dagger.max_grad_norm");
+        let unknown = serde_json::from_str::<DaggerConfig>(r#"{"lr": 0.001, "bogus": 1}"#);
+        assert!(unknown.is_err(), "unknown fields are refused");
+    }
+
+    #[test]
+    fn updates_grow_with_the_dataset_up_to_the_cap() {
+        let c = DaggerConfig {
+            epochs_per_iter: 2.0,
+            batch_size: 64,
+            max_updates_per_iter: 100,
+            ..DaggerConfig::default()
+        };
+        assert_eq!(c.updates_for(0), 1);
+        assert_eq!(c.updates_for(32), 1);
+        assert_eq!(c.updates_for(1000), 32);
+        assert_eq!(c.updates_for(1_000_000), 100);
+    }
+
+    #[test]
+    fn a_dataset_refuses_inconsistent_checkpoint_parts() {
+        let ok = Dataset::from_parts(2, vec![0.0; 6], &[0.0, 1.0, 1.0], &[2.0, 1.0], 2).unwrap();
+        assert_eq!(ok.episodes(), 2);
+        assert_eq!(ok.episode(1), (&[0.0f32, 0.0][..], &[1u32][..]));
+        assert!(Dataset::from_parts(2, vec![0.0; 5], &[0.0, 1.0, 1.0], &[3.0], 2).is_err());
+        assert!(
+            Dataset::from_parts(2, vec![0.0; 6], &[0.0, 2.0, 1.0], &[3.0], 2).is_err(),
+            "label out of range"
+        );
+        assert!(
+            Dataset::from_parts(2, vec![0.0; 6], &[0.0, 0.5, 1.0], &[3.0], 2).is_err(),
+            "fractional label"
+        );
+        assert!(Dataset::from_parts(2, vec![0.0; 6], &[0.0, 1.0, 1.0], &[2.0], 2).is_err(), "lengths short");
+        assert!(
+            Dataset::from_parts(2, vec![0.0; 6], &[0.0, 1.0, 1.0], &[3.0, 0.0], 2).is_err(),
+            "empty episode"
+        );
+        assert!(Dataset::from_parts(2, vec![0.0; 6], &[0.0, 1.0, 1.0], &[f32::NAN], 2).is_err());
     }
 }

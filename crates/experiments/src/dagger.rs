@@ -3,8 +3,12 @@
 //! - `dagger-pomdp`: the expert is a `pomdp-expert` run, queried with the exact belief of
 //!   every visited step (the environment is a [`BeliefEnv`], the belief in the form the expert
 //!   was trained on);
-//! - `dagger-mdp`: the expert is an `mdp-expert` run, queried with the true state (the
-//!   environment is a plain [`FingerEnv`]: no belief is tracked, none is needed).
+//! - `dagger-mdp`: the expert is an `mdp-expert` run, queried with the true state.
+//!
+//! Both run on a [`BeliefEnv`], and the expert's input is written by
+//! [`LoadedExpert::write_features`], the function that defines what each kind of expert run
+//! reads, so that the expert sees at every visited step exactly the encoding it was trained
+//! on. (For `dagger-mdp` the belief is tracked and never read: a few microseconds a step.)
 //!
 //! The learner itself is `agents::dagger`, which never sees either: it reads `History` only.
 
@@ -13,13 +17,13 @@ use std::path::Path;
 use agents::Trainer;
 use agents::dagger::{Dagger, DaggerConfig, MlpExpert};
 use agents::history::HistoryLen;
-use agents::trainer::PrivilegedFeatures;
-use anyhow::{Context, Result, bail, ensure};
+use agents::trainer::Features;
+use anyhow::{Context, Result, ensure};
 use belief::BeliefEnv;
-use finger_sim::FingerEnv;
+use finger_sim::FingerObs;
 use serde::{Deserialize, Serialize};
 
-use crate::experts::{CompactBelief, ExpertInput, FullBelief, LoadedExpert};
+use crate::experts::{ExpertInput, LoadedExpert};
 use crate::registry::{AgentConfig, RunConfig, Typed};
 
 /// The config of `dagger-pomdp` and `dagger-mdp`.
@@ -63,26 +67,43 @@ fn load_expert(agent: &str, want: &str, dir: Option<&Path>) -> Result<LoadedExpe
     Ok(expert)
 }
 
+/// A loaded expert's own input encoding, as a feature source of the environment DAgger runs.
+#[derive(Clone, Debug)]
+pub struct ExpertFeatures(LoadedExpert);
+
+impl Features<BeliefEnv> for ExpertFeatures {
+    fn dim(&self, _env: &BeliefEnv) -> usize {
+        self.0.input.dim()
+    }
+    fn write(&self, env: &BeliefEnv, _obs: &FingerObs, out: &mut [f32]) {
+        self.0.write_features(env, out);
+    }
+}
+
+fn build(
+    agent: &str,
+    want: &str,
+    c: &DaggerRunConfig,
+    seed: u64,
+    dir: Option<&Path>,
+) -> Result<Box<dyn Trainer>> {
+    let e = load_expert(agent, want, dir)?;
+    let state_expert = e.input == ExpertInput::State;
+    ensure!(
+        state_expert == (want == "mdp-expert"),
+        "{agent}: the {want} run reads {:?}, not what a {want} reads",
+        e.input
+    );
+    let expert = MlpExpert::new(e.net.clone(), ExpertFeatures(e));
+    Ok(Box::new(Dagger::new(c.dagger.clone(), seed, Box::new(BeliefEnv::new), expert)?))
+}
+
 fn build_pomdp(c: &DaggerRunConfig, seed: u64, expert: Option<&Path>) -> Result<Box<dyn Trainer>> {
-    let e = load_expert("dagger-pomdp", "pomdp-expert", expert)?;
-    let make = Box::new(BeliefEnv::new);
-    let config = c.dagger.clone();
-    Ok(match e.input {
-        ExpertInput::CompactBelief => {
-            Box::new(Dagger::new(config, seed, make, MlpExpert::new(e.net, CompactBelief))?)
-        }
-        ExpertInput::FullBelief => {
-            Box::new(Dagger::new(config, seed, make, MlpExpert::new(e.net, FullBelief))?)
-        }
-        ExpertInput::State => bail!("a pomdp-expert run that reads the state is not a POMDP expert"),
-    })
+    build("dagger-pomdp", "pomdp-expert", c, seed, expert)
 }
 
 fn build_mdp(c: &DaggerRunConfig, seed: u64, expert: Option<&Path>) -> Result<Box<dyn Trainer>> {
-    let e = load_expert("dagger-mdp", "mdp-expert", expert)?;
-    ensure!(e.input == ExpertInput::State, "an mdp-expert run must read the state");
-    let make = Box::new(FingerEnv::new);
-    Ok(Box::new(Dagger::new(c.dagger.clone(), seed, make, MlpExpert::new(e.net, PrivilegedFeatures))?))
+    build("dagger-mdp", "mdp-expert", c, seed, expert)
 }
 
 /// `dagger-pomdp`: DAgger from the POMDP expert.
