@@ -1,14 +1,18 @@
 //! DAgger's hot paths at the Finger shapes (6-wide history rows: `θ/2, x_c/40` and the
 //! previous action one-hot; 4 actions; the paper's LSTM of 256 and a 256-256 policy head):
-//! - `dagger/bc_update_window16_b64`: one cross-entropy update on 64 windows of at most 16
-//!   steps cut from a stored dataset (gathering, padding, forward, backward, clip, Adam);
+//! - `dagger/bc_update_window16_b64`: one cross-entropy update on 64 decisions of a stored
+//!   dataset, each read through the 16-step window that ends at it (gathering, padding,
+//!   forward, backward, clip, Adam), drawn as `train_until` draws them (episode prefixes
+//!   train up to 16 decisions in one sequence);
+//! - `dagger/bc_update_window16_b64_late`: the same with 64 windows that all start after the
+//!   episode's first step (one decision each, the worst case);
 //! - `dagger/bc_update_full_b64`: the same on whole episodes (the `--history full` update);
 //! - `dagger/act_window16_b32`: the learner's logits for 32 episodes in lock-step, each
 //!   decision a 16-step window from a zero state (what every rollout and evaluation step
 //!   costs with the paper's histories);
 //! - `dagger/act_full_b32`: the same with the carried state (one LSTM step per decision).
 
-use agents::dagger::{BcScratch, Dataset, LearnerMemory, LearnerScratch, bc_update, learner_logits};
+use agents::dagger::{BcScratch, Dataset, LearnerMemory, LearnerScratch, Unit, bc_update, learner_logits};
 use agents::history::HistoryLen;
 use agents::kernels::Backend;
 use agents::{Adam, AdamConfig, LstmPolicy, RecurrentShape};
@@ -60,20 +64,37 @@ fn memories(rows: usize, steps: usize) -> Vec<LearnerMemory> {
         .collect()
 }
 
+/// Minibatches drawn like `train_until` draws them: units in random order until they hold
+/// at least 64 decisions.
+fn minibatches(d: &Dataset, mode: HistoryLen, only_late: bool) -> Vec<Vec<Unit>> {
+    let units: Vec<Unit> =
+        d.units(mode).into_iter().filter(|&u| !only_late || !d.is_prefix(mode, u)).collect();
+    let mut rng = seed::rng(3, &[]);
+    (0..64)
+        .map(|_| {
+            let mut batch = Vec::new();
+            let mut decisions = 0;
+            while decisions < 64 {
+                let u = units[seed::below(&mut rng, units.len() as u64) as usize];
+                decisions += d.unit_decisions(mode, u);
+                batch.push(u);
+            }
+            batch
+        })
+        .collect()
+}
+
 fn bench_update(c: &mut Criterion) {
     let d = dataset(200);
-    for (name, mode, units) in [
-        ("dagger/bc_update_window16_b64", HistoryLen::Window(16), 64usize),
-        // Two 40-step episodes hold the 64 decisions a minibatch asks for.
-        ("dagger/bc_update_full_b64", HistoryLen::Full, 2),
+    for (name, mode, only_late) in [
+        ("dagger/bc_update_window16_b64", HistoryLen::Window(16), false),
+        ("dagger/bc_update_window16_b64_late", HistoryLen::Window(16), true),
+        ("dagger/bc_update_full_b64", HistoryLen::Full, false),
     ] {
         let mut net = learner();
         let mut adam = Adam::new(AdamConfig::default(), net.net().params().as_slice().len()).unwrap();
         let mut scratch = BcScratch::default();
-        let mut rng = seed::rng(3, &[]);
-        let n_units = d.units(mode) as u64;
-        let batches: Vec<Vec<usize>> =
-            (0..64).map(|_| (0..units).map(|_| seed::below(&mut rng, n_units) as usize).collect()).collect();
+        let batches = minibatches(&d, mode, only_late);
         let mut i = 0;
         c.bench_function(name, |b| {
             b.iter(|| {

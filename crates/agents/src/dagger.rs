@@ -63,8 +63,9 @@ use serde::{Deserialize, Serialize};
 
 use crate::checkpoint::Checkpoint;
 use crate::error::{AgentsError, Result, invalid};
-use crate::history::{History, HistoryLen, step_width, window_ending_at, write_batch};
+use crate::history::{History, HistoryLen, step_width, write_batch};
 use crate::kernels::Backend;
+use crate::loss::CeStats;
 use crate::models::{LstmPolicy, MlpActorCritic, RecurrentShape, SeqInput};
 use crate::nn::{HeadRows, LstmState};
 use crate::optim::{Adam, AdamConfig, Optimizer, clip_coefficient};
@@ -478,26 +479,38 @@ impl Dataset {
         self.owner.extend(std::iter::repeat_n(episode, labels.len()));
     }
 
-    /// Minibatch units under `mode`: decisions with a window, episodes with a carried state.
-    pub fn units(&self, mode: HistoryLen) -> usize {
-        match mode {
-            HistoryLen::Window(_) => self.len(),
-            HistoryLen::Full => self.episodes(),
+    /// The minibatch units under `mode`, in order (see [`Unit`]).
+    pub fn units(&self, mode: HistoryLen) -> Vec<Unit> {
+        let mut out = Vec::new();
+        for e in 0..self.episodes() {
+            let len = self.episode(e).1.len();
+            let first = mode.window().map_or(len, |n| n.min(len));
+            out.push(Unit { episode: e as u32, end: (first - 1) as u32 });
+            out.extend((first..len).map(|t| Unit { episode: e as u32, end: t as u32 }));
         }
+        out
     }
 
-    /// Labelled decisions in unit `u` under `mode`.
-    pub fn unit_decisions(&self, mode: HistoryLen, u: usize) -> usize {
-        match mode {
-            HistoryLen::Window(_) => 1,
-            HistoryLen::Full => self.episode(u).1.len(),
-        }
+    /// Whether unit `u` is an episode prefix (every decision in it labelled).
+    pub fn is_prefix(&self, mode: HistoryLen, u: Unit) -> bool {
+        mode.window().is_none_or(|n| (u.end as usize) < n)
     }
 
-    /// Episode and step of decision `k`.
-    fn locate(&self, k: usize) -> (usize, usize) {
-        let e = self.owner[k] as usize;
-        (e, k - self.starts[e])
+    /// Labelled decisions in unit `u`.
+    pub fn unit_decisions(&self, mode: HistoryLen, u: Unit) -> usize {
+        if self.is_prefix(mode, u) { u.end as usize + 1 } else { 1 }
+    }
+
+    /// Unit `u`'s history rows and the labels of the decisions in its window (every one is
+    /// trained for a prefix, the last one otherwise).
+    ///
+    /// # Panics
+    /// If the unit is not in the dataset.
+    pub fn window(&self, mode: HistoryLen, u: Unit) -> (&[f32], &[u32]) {
+        let (rows, labels) = self.episode(u.episode as usize);
+        let end = u.end as usize;
+        let start = mode.window().map_or(0, |n| (end + 1).saturating_sub(n));
+        (&rows[start * self.width..(end + 1) * self.width], &labels[start..=end])
     }
 
     /// Length of each episode, in order.
@@ -555,6 +568,24 @@ impl Dataset {
 // Training: cross-entropy on the expert's labels
 // ---------------------------------------------------------------------------------------------
 
+/// One sequence of a minibatch: the history window that ends at decision `end` of episode
+/// `episode`. A window that starts at the episode's first step is an episode prefix, and
+/// every decision in it is trained (the learner's view at each of them is exactly that
+/// prefix, cut where the decision is); a window that starts later trains its last decision
+/// only (the earlier decisions in it were seen through other windows).
+///
+/// With [`HistoryLen::Window`]`(n)` an episode of `L` decisions gives one prefix unit (its
+/// first `min(L, n)` decisions) and one unit per later decision; with [`HistoryLen::Full`] it
+/// is one prefix unit. Either way every decision is trained by exactly one unit, and a prefix
+/// costs one forward-backward pass for up to `n` labels instead of `n` windows.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Unit {
+    /// The episode.
+    pub episode: u32,
+    /// The last decision of the window.
+    pub end: u32,
+}
+
 /// Reusable buffers of [`bc_update`].
 #[derive(Debug, Default)]
 pub struct BcScratch {
@@ -562,25 +593,68 @@ pub struct BcScratch {
     masks: Vec<f32>,
     targets: Vec<usize>,
     weights: Vec<f32>,
+    grads: Vec<f32>,
 }
 
 /// What one [`bc_update`] measured.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct BcStats {
-    /// Mean cross-entropy over the minibatch's labelled decisions.
+    /// Mean cross-entropy over the minibatch's trained decisions.
     pub loss: f32,
     /// Fraction of them whose most likely action is the label.
     pub accuracy: f32,
     /// Gradient norm before clipping.
     pub grad_norm: f32,
-    /// Labelled decisions in the minibatch.
+    /// Trained decisions in the minibatch.
     pub decisions: usize,
 }
 
-/// One cross-entropy update of the learner on the dataset units `units` (decisions with
-/// [`HistoryLen::Window`], read as the window that ends at each; whole episodes with
-/// [`HistoryLen::Full`], with the loss on every step), clipped to `max_grad_norm` (0: no
-/// clip) and applied with `adam`.
+/// The cross-entropy of one group of units (all prefixes, or all later windows) with its
+/// gradient left fresh in the learner's gradient buffer; returns the statistics and the
+/// number of trained decisions.
+fn group_loss(
+    learner: &mut LstmPolicy,
+    mode: HistoryLen,
+    dataset: &Dataset,
+    units: &[Unit],
+    prefixes: bool,
+    s: &mut BcScratch,
+) -> (CeStats, usize) {
+    let width = dataset.width();
+    let windows: Vec<(&[f32], &[u32])> = units.iter().map(|&u| dataset.window(mode, u)).collect();
+    let steps = windows.iter().map(|(_, l)| l.len()).max().unwrap_or(1);
+    let b = windows.len();
+    let rows: Vec<&[f32]> = windows.iter().map(|(r, _)| *r).collect();
+    s.x.resize(steps * b * width, 0.0);
+    s.masks.resize(steps * b, 0.0);
+    let padded = write_batch(&rows, width, steps, &mut s.x, &mut s.masks);
+    let input = SeqInput { x: &s.x, steps, batch: b, init: None, masks: padded.then_some(&s.masks[..]) };
+    s.targets.clear();
+    if prefixes {
+        // Every real step is a trained decision; left-padded rows carry weight 0 (and any
+        // valid target).
+        s.targets.resize(steps * b, 0);
+        s.weights.clear();
+        s.weights.resize(steps * b, 0.0);
+        let mut decisions = 0;
+        for (bi, (_, labels)) in windows.iter().enumerate() {
+            let first = steps - labels.len();
+            for (t, &y) in labels.iter().enumerate() {
+                s.targets[(first + t) * b + bi] = y as usize;
+                s.weights[(first + t) * b + bi] = 1.0;
+            }
+            decisions += labels.len();
+        }
+        (learner.bc_loss_and_grad(&input, HeadRows::All, &s.targets, Some(&s.weights)), decisions)
+    } else {
+        s.targets.extend(windows.iter().map(|(_, l)| l[l.len() - 1] as usize));
+        (learner.bc_loss_and_grad(&input, HeadRows::Last, &s.targets, None), b)
+    }
+}
+
+/// One cross-entropy update of the learner on the minibatch `units` (see [`Unit`]): the
+/// mean over every trained decision, clipped to `max_grad_norm` (0: no clip) and applied with
+/// `adam`.
 ///
 /// # Panics
 /// If `units` is empty or holds a unit the dataset does not have.
@@ -590,68 +664,46 @@ pub fn bc_update(
     max_grad_norm: f32,
     mode: HistoryLen,
     dataset: &Dataset,
-    units: &[usize],
+    units: &[Unit],
     scratch: &mut BcScratch,
 ) -> Result<BcStats> {
     assert!(!units.is_empty(), "a minibatch needs at least one unit");
-    let width = dataset.width();
-    let s = scratch;
-    let (stats, decisions) = match mode {
-        HistoryLen::Window(n) => {
-            let windows: Vec<&[f32]> = units
-                .iter()
-                .map(|&k| {
-                    let (e, t) = dataset.locate(k);
-                    window_ending_at(dataset.episode(e).0, width, t, Some(n))
-                })
-                .collect();
-            let steps = windows.iter().map(|w| w.len() / width).max().unwrap_or(1);
-            let b = windows.len();
-            s.x.resize(steps * b * width, 0.0);
-            s.masks.resize(steps * b, 0.0);
-            let padded = write_batch(&windows, width, steps, &mut s.x, &mut s.masks);
-            s.targets.clear();
-            s.targets.extend(units.iter().map(|&k| dataset.labels[k] as usize));
-            let input =
-                SeqInput { x: &s.x, steps, batch: b, init: None, masks: padded.then_some(&s.masks[..]) };
-            (learner.bc_loss_and_grad(&input, HeadRows::Last, &s.targets, None), b)
+    let (prefixes, later): (Vec<Unit>, Vec<Unit>) = units.iter().partition(|&&u| dataset.is_prefix(mode, u));
+    // Prefixes put the head on every step, later windows on their last step only: two passes,
+    // whose mean gradients are combined with the weights of their decision counts (the
+    // gradient of the mean over all trained decisions).
+    let mut parts = Vec::with_capacity(2);
+    if !prefixes.is_empty() {
+        parts.push(group_loss(learner, mode, dataset, &prefixes, true, scratch));
+        if !later.is_empty() {
+            scratch.grads.clear();
+            scratch.grads.extend_from_slice(learner.net().grads().as_slice());
         }
-        HistoryLen::Full => {
-            let episodes: Vec<(&[f32], &[u32])> = units.iter().map(|&e| dataset.episode(e)).collect();
-            let windows: Vec<&[f32]> = episodes.iter().map(|(rows, _)| *rows).collect();
-            let steps = episodes.iter().map(|(_, l)| l.len()).max().unwrap_or(1);
-            let b = episodes.len();
-            s.x.resize(steps * b * width, 0.0);
-            s.masks.resize(steps * b, 0.0);
-            let padded = write_batch(&windows, width, steps, &mut s.x, &mut s.masks);
-            // Left-padded rows carry no label: weight 0 (their target is any valid class).
-            s.targets.clear();
-            s.targets.resize(steps * b, 0);
-            s.weights.clear();
-            s.weights.resize(steps * b, 0.0);
-            let mut decisions = 0;
-            for (bi, (_, labels)) in episodes.iter().enumerate() {
-                let first = steps - labels.len();
-                for (t, &y) in labels.iter().enumerate() {
-                    s.targets[(first + t) * b + bi] = y as usize;
-                    s.weights[(first + t) * b + bi] = 1.0;
-                }
-                decisions += labels.len();
-            }
-            let input =
-                SeqInput { x: &s.x, steps, batch: b, init: None, masks: padded.then_some(&s.masks[..]) };
-            (learner.bc_loss_and_grad(&input, HeadRows::All, &s.targets, Some(&s.weights)), decisions)
+    }
+    if !later.is_empty() {
+        parts.push(group_loss(learner, mode, dataset, &later, false, scratch));
+    }
+    let decisions: usize = parts.iter().map(|p| p.1).sum();
+    let total = decisions as f64;
+    if let [(_, n0), (_, n1)] = parts[..] {
+        let (w0, w1) = ((n0 as f64 / total) as f32, (n1 as f64 / total) as f32);
+        for (g, &g0) in learner.net_mut().grads_mut().as_mut_slice().iter_mut().zip(&scratch.grads) {
+            *g = w0 * g0 + w1 * *g;
         }
+    }
+    let mean = |f: fn(&CeStats) -> f32| {
+        (parts.iter().map(|(st, n)| f64::from(f(st)) * *n as f64).sum::<f64>() / total) as f32
     };
-    if !stats.loss.is_finite() {
-        return Err(AgentsError::Diverged { what: format!("the DAgger loss is {}", stats.loss) });
+    let (loss, accuracy) = (mean(|st| st.loss), mean(|st| st.accuracy));
+    if !loss.is_finite() {
+        return Err(AgentsError::Diverged { what: format!("the DAgger loss is {loss}") });
     }
     let net = learner.net_mut();
     let clip = if max_grad_norm > 0.0 { max_grad_norm } else { f32::INFINITY };
     let (grad_norm, coef) = clip_coefficient(&[net.grads()], clip);
     let (params, grads) = net.params_and_grads();
     adam.step_scaled(params, grads, coef);
-    Ok(BcStats { loss: stats.loss, accuracy: stats.accuracy, grad_norm, decisions })
+    Ok(BcStats { loss, accuracy, grad_norm, decisions })
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -963,22 +1015,22 @@ where
     fn train_on_dataset(&mut self) -> Result<()> {
         let updates = self.config.updates_for(self.dataset.len());
         let mode = self.config.history;
-        let units = self.dataset.units(mode);
         // A fresh permutation of the units each iteration, reshuffled when exhausted.
+        let units = self.dataset.units(mode);
         self.perm.clear();
-        self.perm.extend(0..units);
+        self.perm.extend(0..units.len());
         shuffle(&mut self.perm, &mut self.batch_rng);
         let mut cursor = 0usize;
         let mut batch = Vec::new();
         for _ in 0..updates {
             batch.clear();
             let mut decisions = 0usize;
-            while decisions < self.config.batch_size && batch.len() < units {
-                if cursor == units {
+            while decisions < self.config.batch_size && batch.len() < units.len() {
+                if cursor == units.len() {
                     shuffle(&mut self.perm, &mut self.batch_rng);
                     cursor = 0;
                 }
-                let u = self.perm[cursor];
+                let u = units[self.perm[cursor]];
                 cursor += 1;
                 decisions += self.dataset.unit_decisions(mode, u);
                 batch.push(u);

@@ -7,12 +7,13 @@ mod cue_recall;
 
 use agents::Checkpoint;
 use agents::dagger::{
-    BetaSchedule, Dagger, DaggerConfig, EpisodeRecord, LearnerMemory, LearnerScratch, learner_logits,
+    BcScratch, BetaSchedule, Dagger, DaggerConfig, EpisodeRecord, LearnerMemory, LearnerScratch, bc_update,
+    learner_logits,
 };
-use agents::history::{History, HistoryLen};
+use agents::history::{History, HistoryLen, window_ending_at, write_batch};
 use agents::nn::HeadRows;
 use agents::trainer::Trainer;
-use agents::{LstmPolicy, SeqInput};
+use agents::{Adam, AdamConfig, LstmPolicy, SeqInput};
 use cue_recall::{CueExpert, CueRecall, expert_action};
 use rl_core::{Env, Observation, Privileged};
 
@@ -302,4 +303,52 @@ fn metrics_follow_the_schedule() {
     let f = m[at("charts/expert_fraction")];
     assert!((0.35..0.65).contains(&f), "expert fraction {f} at β = 0.5");
     assert!(m[at("charts/learner_agreement")].is_finite());
+}
+
+#[test]
+fn a_prefix_trains_its_decisions_as_their_own_windows_would() {
+    // The gradient of one update over every unit of a dataset (prefixes with a head on every
+    // step, later windows on their last) is the gradient of the mean cross-entropy over every
+    // decision read through its own window: the reference, one padded batch of windows.
+    let mut t = trainer(DaggerConfig { episodes_per_iter: 6, ..small(HistoryLen::Window(4)) }, 21);
+    t.iterate().unwrap();
+    t.iterate().unwrap();
+    let d = t.dataset().clone();
+    let mut rng = rl_core::seed::rng(2, &[]);
+    let mut learner = t.learner().clone();
+    for p in learner.net_mut().params_mut().as_mut_slice() {
+        *p += 0.2 * (rl_core::seed::unit_f32(&mut rng) - 0.5);
+    }
+    for mode in [HistoryLen::Window(4), HistoryLen::Window(16), HistoryLen::Full] {
+        let units = d.units(mode);
+        assert_eq!(units.iter().map(|&u| d.unit_decisions(mode, u)).sum::<usize>(), d.len());
+        let mut ours = learner.clone();
+        let mut adam = Adam::new(AdamConfig::default(), ours.net().params().as_slice().len()).unwrap();
+        let stats =
+            bc_update(&mut ours, &mut adam, 0.0, mode, &d, &units, &mut BcScratch::default()).unwrap();
+        assert_eq!(stats.decisions, d.len());
+        let width = d.width();
+        let (mut windows, mut targets) = (Vec::new(), Vec::new());
+        for e in 0..d.episodes() {
+            let (rows, labels) = d.episode(e);
+            for (k, &y) in labels.iter().enumerate() {
+                windows.push(window_ending_at(rows, width, k, mode.window()));
+                targets.push(y as usize);
+            }
+        }
+        let steps = windows.iter().map(|w| w.len() / width).max().unwrap();
+        let mut x = vec![0.0; steps * windows.len() * width];
+        let mut masks = vec![0.0; steps * windows.len()];
+        write_batch(&windows, width, steps, &mut x, &mut masks);
+        let input = SeqInput { x: &x, steps, batch: windows.len(), init: None, masks: Some(&masks) };
+        let mut reference = learner.clone();
+        let want = reference.bc_loss_and_grad(&input, HeadRows::Last, &targets, None);
+        assert!((stats.loss - want.loss).abs() < 1e-5, "{mode:?}: loss {} vs {}", stats.loss, want.loss);
+        assert!((stats.accuracy - want.accuracy).abs() < 1e-6, "{mode:?}");
+        let (g, r) = (ours.net().grads().as_slice(), reference.net().grads().as_slice());
+        let scale = r.iter().fold(0.0f32, |m, v| m.max(v.abs()));
+        for (i, (a, b)) in g.iter().zip(r).enumerate() {
+            assert!((a - b).abs() <= 1e-4 * scale, "{mode:?}: gradient {i}: {a} vs {b} (largest {scale})");
+        }
+    }
 }
