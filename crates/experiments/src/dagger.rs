@@ -1,0 +1,123 @@
+//! The two DAgger agents of the paper, LSTM learners on observation-action histories that
+//! imitate an expert run (`--expert DIR`):
+//! - `dagger-pomdp`: the expert is a `pomdp-expert` run, queried with the exact belief of
+//!   every visited step (the environment is a [`BeliefEnv`], the belief in the form the expert
+//!   was trained on);
+//! - `dagger-mdp`: the expert is an `mdp-expert` run, queried with the true state.
+//!
+//! Both run on a [`BeliefEnv`], and the expert's input is written by
+//! [`LoadedExpert::write_features`], the function that defines what each kind of expert run
+//! reads, so that the expert sees at every visited step exactly the encoding it was trained
+//! on. (For `dagger-mdp` the belief is tracked and never read: a few microseconds a step.)
+//!
+//! The learner itself is `agents::dagger`, which never sees either: it reads `History` only.
+
+use std::path::Path;
+
+use agents::Trainer;
+use agents::dagger::{Dagger, DaggerConfig, MlpExpert};
+use agents::history::HistoryLen;
+use agents::trainer::Features;
+use anyhow::{Context, Result, ensure};
+use belief::BeliefEnv;
+use finger_sim::FingerObs;
+use serde::{Deserialize, Serialize};
+
+use crate::experts::{ExpertInput, LoadedExpert};
+use crate::registry::{AgentConfig, RunConfig, Typed};
+
+/// The config of `dagger-pomdp` and `dagger-mdp`.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct DaggerRunConfig {
+    /// Budget and evaluation schedule.
+    pub run: RunConfig,
+    /// DAgger's hyperparameters.
+    pub dagger: DaggerConfig,
+}
+
+impl AgentConfig for DaggerRunConfig {
+    fn run(&self) -> &RunConfig {
+        &self.run
+    }
+    fn run_mut(&mut self) -> &mut RunConfig {
+        &mut self.run
+    }
+    fn validate(&self) -> Result<()> {
+        Ok(self.dagger.validate()?)
+    }
+    fn threads(&self) -> usize {
+        1
+    }
+    fn set_history(&mut self, history: HistoryLen) -> Result<()> {
+        self.dagger.history = history;
+        Ok(())
+    }
+}
+
+fn load_expert(agent: &str, want: &str, dir: Option<&Path>) -> Result<LoadedExpert> {
+    let dir = dir.with_context(|| format!("{agent} imitates a {want} run: pass --expert RUN_DIR"))?;
+    let expert = LoadedExpert::load(dir)?;
+    ensure!(
+        expert.agent == want,
+        "{agent} imitates a {want} run, but {} holds a {} run",
+        dir.display(),
+        expert.agent
+    );
+    Ok(expert)
+}
+
+/// A loaded expert's own input encoding, as a feature source of the environment DAgger runs.
+#[derive(Clone, Debug)]
+pub struct ExpertFeatures(LoadedExpert);
+
+impl Features<BeliefEnv> for ExpertFeatures {
+    fn dim(&self, _env: &BeliefEnv) -> usize {
+        self.0.input.dim()
+    }
+    fn write(&self, env: &BeliefEnv, _obs: &FingerObs, out: &mut [f32]) {
+        self.0.write_features(env, out);
+    }
+}
+
+fn build(
+    agent: &str,
+    want: &str,
+    c: &DaggerRunConfig,
+    seed: u64,
+    dir: Option<&Path>,
+) -> Result<Box<dyn Trainer>> {
+    let e = load_expert(agent, want, dir)?;
+    let state_expert = e.input == ExpertInput::State;
+    ensure!(
+        state_expert == (want == "mdp-expert"),
+        "{agent}: the {want} run reads {:?}, not what a {want} reads",
+        e.input
+    );
+    let expert = MlpExpert::new(e.net.clone(), ExpertFeatures(e));
+    Ok(Box::new(Dagger::new(c.dagger.clone(), seed, Box::new(BeliefEnv::new), expert)?))
+}
+
+fn build_pomdp(c: &DaggerRunConfig, seed: u64, expert: Option<&Path>) -> Result<Box<dyn Trainer>> {
+    build("dagger-pomdp", "pomdp-expert", c, seed, expert)
+}
+
+fn build_mdp(c: &DaggerRunConfig, seed: u64, expert: Option<&Path>) -> Result<Box<dyn Trainer>> {
+    build("dagger-mdp", "mdp-expert", c, seed, expert)
+}
+
+/// `dagger-pomdp`: DAgger from the POMDP expert.
+pub static DAGGER_POMDP: Typed<DaggerRunConfig> = Typed {
+    name: "dagger-pomdp",
+    about: "DAgger: LSTM on 16-step histories imitating the belief expert (--expert a pomdp-expert run)",
+    needs_expert: true,
+    build: build_pomdp,
+};
+
+/// `dagger-mdp`: DAgger from the MDP expert.
+pub static DAGGER_MDP: Typed<DaggerRunConfig> = Typed {
+    name: "dagger-mdp",
+    about: "DAgger: LSTM on 16-step histories imitating the full-state expert (--expert an mdp-expert run)",
+    needs_expert: true,
+    build: build_mdp,
+};
