@@ -53,10 +53,13 @@
 #![warn(clippy::unwrap_used, clippy::expect_used)]
 
 pub mod a3c;
+pub mod asym_a2c;
 pub mod checkpoint;
+pub mod drqn;
 pub mod episodes;
 mod error;
 pub mod history;
+pub mod history_reader;
 pub mod init;
 pub mod kernels;
 pub mod loss;

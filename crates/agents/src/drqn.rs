@@ -1,0 +1,900 @@
+//! Deep recurrent Q-network (DRQN; Hausknecht & Stone 2015, <https://arxiv.org/abs/1507.06527>)
+//! on observation-action histories, with double-Q targets (van Hasselt et al. 2016,
+//! <https://arxiv.org/abs/1509.06461>), a target network and a Huber loss.
+//!
+//! The file reads in the order the algorithm runs: config, the episode replay buffer, acting
+//! (ε-greedy on `Q(h, ·)`), sampling, targets, the update, the trainer. It never reads a state
+//! or a belief: its environments need only [`rl_core::Env`], and its network is fed
+//! [`History`]s (observation features and previous actions).
+//!
+//! Sequences: the replay buffer keeps whole episodes, as Hausknecht & Stone's does. A sampled
+//! transition `(h_t, a_t, r_t, h_{t+1})` is trained on the windows that end at `t` and at
+//! `t + 1` ([`window_ending_at`]), so each `Q(h_t, ·)` is computed from exactly the window the
+//! agent acted on at step `t` (the last 16 steps, from a zero state). With
+//! [`HistoryLen::Full`] the window is the whole episode so far, which is what the carried
+//! state computed while acting.
+
+use std::collections::VecDeque;
+use std::time::Instant;
+
+use rand_pcg::Pcg64;
+use rl_core::{Env, Observation, seed};
+use serde::{Deserialize, Serialize};
+
+use crate::checkpoint::Checkpoint;
+use crate::episodes::{EpisodeEnvs, SlotSnapshot};
+use crate::error::{AgentsError, Result, invalid};
+use crate::history::{History, HistoryLen, step_width, window_ending_at};
+use crate::history_reader::{self, HistoryReader, WindowBatch};
+use crate::kernels::Backend;
+use crate::loss::double_q_targets;
+use crate::models::{LstmQNet, RecurrentShape};
+use crate::nn::{HeadRows, LstmInit};
+use crate::optim::{Adam, AdamConfig, Optimizer, clip_coefficient};
+use crate::policy;
+use crate::trainer::{EnvFactory, EvalStats, Trainer};
+
+// ---------------------------------------------------------------------------------------
+// Config
+// ---------------------------------------------------------------------------------------
+
+/// Hyperparameters of DRQN. Sources are Hausknecht & Stone 2015 (H&S), the DQN paper (Mnih et
+/// al. 2015) where H&S follow it, and the paper's agent shape; a field whose value is scaled
+/// to this project's step budget says so.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct DrqnConfig {
+    /// How much of the history the Q-network reads. Source: the paper (16 steps).
+    pub history: HistoryLen,
+    /// Environments stepped in lock-step while acting.
+    // Deviation from paper: H&S act in one emulator; several environments make one acting
+    // forward pass a 16-row batch, and decorrelate the episodes entering the buffer.
+    pub envs: usize,
+    /// LSTM width. Source: the paper's agents (256; H&S used 512 on Atari).
+    pub lstm_hidden: usize,
+    /// Hidden widths of the Q head. Source: the reference benchmark's agent (256-256).
+    pub q_hidden: Vec<usize>,
+    /// Discount γ. Source: H&S, DQN (0.99).
+    pub gamma: f32,
+    /// Adam learning rate.
+    // Deviation from paper: H&S used Adadelta (lr 0.1, ρ 0.95); Adam at 1e-4 is the common
+    // replacement for DQN-family agents (Rainbow used 6.25e-5, SB3's DQN 1e-4).
+    pub lr: f32,
+    /// Adam ε. Source: PyTorch's default (1e-8).
+    pub adam_eps: f32,
+    /// Transitions per update. Source: DQN (32).
+    pub batch_size: usize,
+    /// Replay capacity in transitions (whole episodes are evicted, oldest first).
+    /// Source: H&S kept 400,000 frames; scaled to the budget (the buffer holds a few hundred
+    /// thousand transitions at most in a run of this project).
+    pub replay_capacity: usize,
+    /// Transitions collected with the initial ε before the first update. Source: DQN's 50,000
+    /// replay start size, scaled to the budget.
+    pub learning_starts: u64,
+    /// Environment steps between two updates. Source: DQN's update frequency (4), scaled: one
+    /// update of 32 windows per 16 steps (one step of all 16 environments) keeps DRQN's
+    /// replay ratio at 2 samples per transition within the budget.
+    pub train_every: u64,
+    /// Updates between two copies of the online parameters to the target network.
+    /// Source: DQN's 10,000 steps (2,500 updates), scaled to the budget.
+    pub target_update_every: u64,
+    /// Whether the target's action is chosen by the online network (double Q-learning,
+    /// van Hasselt et al. 2016) rather than by the target network.
+    pub double_q: bool,
+    /// Huber threshold δ. Source: DQN's error clipping (1).
+    pub huber_delta: f32,
+    /// Gradient-norm clip. Source: SB3's DQN (10).
+    pub max_grad_norm: f32,
+    /// ε at the start. Source: DQN (1.0).
+    pub epsilon_start: f32,
+    /// ε after the decay. Source: DQN, H&S (0.1).
+    pub epsilon_end: f32,
+    /// Environment steps over which ε decays linearly. Source: DQN's 1,000,000 frames,
+    /// scaled to the budget.
+    pub epsilon_decay_steps: u64,
+    /// ε of a non-greedy evaluation (`eval --greedy` uses 0). Source: DQN's evaluation (0.05).
+    pub eval_epsilon: f32,
+}
+
+impl Default for DrqnConfig {
+    fn default() -> Self {
+        Self {
+            history: HistoryLen::default(),
+            envs: 16,
+            lstm_hidden: 256,
+            q_hidden: vec![256, 256],
+            gamma: 0.99,
+            lr: 1e-4,
+            adam_eps: 1e-8,
+            batch_size: 32,
+            replay_capacity: 200_000,
+            learning_starts: 10_000,
+            train_every: 16,
+            target_update_every: 500,
+            double_q: true,
+            huber_delta: 1.0,
+            max_grad_norm: 10.0,
+            epsilon_start: 1.0,
+            epsilon_end: 0.1,
+            epsilon_decay_steps: 200_000,
+            eval_epsilon: 0.05,
+        }
+    }
+}
+
+impl DrqnConfig {
+    /// Checks every field, naming the first impossible one.
+    pub fn validate(&self) -> Result<()> {
+        for (name, v) in [
+            ("envs", self.envs),
+            ("lstm_hidden", self.lstm_hidden),
+            ("batch_size", self.batch_size),
+            ("replay_capacity", self.replay_capacity),
+        ] {
+            if v == 0 {
+                return Err(invalid(format!("drqn.{name} must be at least 1 (got 0)")));
+            }
+        }
+        for (name, v) in
+            [("train_every", self.train_every), ("target_update_every", self.target_update_every)]
+        {
+            if v == 0 {
+                return Err(invalid(format!("drqn.{name} must be at least 1 (got 0)")));
+            }
+        }
+        if self.history == HistoryLen::Window(0) {
+            return Err(invalid("drqn.history must be a window of at least 1 step or \"full\""));
+        }
+        if let Some(i) = self.q_hidden.iter().position(|&w| w == 0) {
+            return Err(invalid(format!("drqn.q_hidden[{i}] must be at least 1 (got 0)")));
+        }
+        if !(self.gamma.is_finite() && (0.0..=1.0).contains(&self.gamma)) {
+            return Err(invalid(format!("drqn.gamma must be in [0, 1] (got {})", self.gamma)));
+        }
+        for (name, v) in [
+            ("lr", self.lr),
+            ("adam_eps", self.adam_eps),
+            ("huber_delta", self.huber_delta),
+            ("max_grad_norm", self.max_grad_norm),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(invalid(format!("drqn.{name} must be positive and finite (got {v})")));
+            }
+        }
+        for (name, v) in [
+            ("epsilon_start", self.epsilon_start),
+            ("epsilon_end", self.epsilon_end),
+            ("eval_epsilon", self.eval_epsilon),
+        ] {
+            if !(0.0..=1.0).contains(&v) {
+                return Err(invalid(format!("drqn.{name} must be in [0, 1] (got {v})")));
+            }
+        }
+        Ok(())
+    }
+
+    /// ε after `env_steps` steps: linear from `epsilon_start` to `epsilon_end` over
+    /// `epsilon_decay_steps`, constant after.
+    pub fn epsilon(&self, env_steps: u64) -> f32 {
+        let left = 1.0 - (env_steps as f64 / self.epsilon_decay_steps.max(1) as f64).min(1.0);
+        (f64::from(self.epsilon_end) + f64::from(self.epsilon_start - self.epsilon_end) * left) as f32
+    }
+
+    /// Updates due once `env_steps` steps were collected.
+    pub fn updates_due(&self, env_steps: u64) -> u64 {
+        env_steps.saturating_sub(self.learning_starts) / self.train_every
+    }
+}
+
+/// The prefix of [`Drqn`]'s tensors and counters in a checkpoint.
+pub const PREFIX: &str = "drqn";
+
+/// The metric names of [`Drqn`], in [`Trainer::take_metrics`] order.
+pub const METRICS: [&str; 10] = [
+    "losses/td",
+    "losses/q_values",
+    "losses/abs_td",
+    "losses/grad_norm",
+    "charts/epsilon",
+    "charts/train_success",
+    "charts/train_episode_length",
+    "charts/train_episodes",
+    "charts/updates",
+    "charts/learning_rate",
+];
+
+// ---------------------------------------------------------------------------------------
+// Episode replay
+// ---------------------------------------------------------------------------------------
+
+/// One finished episode: its step inputs (`[len + 1, width]`: the first observation, then
+/// each action's one-hot with the observation after it, the final one included), actions and
+/// rewards (`len` each), and whether it ended in a terminal state (rather than a truncation).
+#[derive(Clone, Debug, PartialEq)]
+pub struct StoredEpisode {
+    /// Step inputs, `[len + 1, width]`.
+    pub steps: Vec<f32>,
+    /// Actions, `len`.
+    pub actions: Vec<usize>,
+    /// Rewards, `len`.
+    pub rewards: Vec<f32>,
+    /// The last transition reached a terminal state.
+    pub terminated: bool,
+}
+
+impl StoredEpisode {
+    /// Transitions.
+    pub fn len(&self) -> usize {
+        self.actions.len()
+    }
+
+    /// Whether it holds no transition.
+    pub fn is_empty(&self) -> bool {
+        self.actions.is_empty()
+    }
+}
+
+/// The replay buffer of whole episodes, sampled by transition (uniformly over the
+/// transitions it holds).
+#[derive(Clone, Debug)]
+pub struct EpisodeReplay {
+    capacity: usize,
+    episodes: VecDeque<StoredEpisode>,
+    transitions: usize,
+    /// `ends[i]`: transitions in episodes `0..=i`.
+    ends: Vec<usize>,
+}
+
+impl EpisodeReplay {
+    /// An empty buffer holding at most about `capacity` transitions.
+    pub fn new(capacity: usize) -> Self {
+        Self { capacity, episodes: VecDeque::new(), transitions: 0, ends: Vec::new() }
+    }
+
+    /// Transitions held.
+    pub fn transitions(&self) -> usize {
+        self.transitions
+    }
+
+    /// Episodes held, oldest first.
+    pub fn episodes(&self) -> impl Iterator<Item = &StoredEpisode> {
+        self.episodes.iter()
+    }
+
+    /// Adds an episode, evicting the oldest ones while the buffer holds more than its
+    /// capacity (the newest episode always stays).
+    pub fn push(&mut self, episode: StoredEpisode) {
+        if episode.is_empty() {
+            return;
+        }
+        self.transitions += episode.len();
+        self.episodes.push_back(episode);
+        while self.transitions > self.capacity && self.episodes.len() > 1 {
+            if let Some(old) = self.episodes.pop_front() {
+                self.transitions -= old.len();
+            }
+        }
+        self.ends.clear();
+        let mut total = 0;
+        for e in &self.episodes {
+            total += e.len();
+            self.ends.push(total);
+        }
+    }
+
+    /// A transition drawn uniformly: `(episode, t)`.
+    ///
+    /// # Panics
+    /// If the buffer is empty.
+    pub fn sample(&self, rng: &mut Pcg64) -> (&StoredEpisode, usize) {
+        assert!(self.transitions > 0, "sampling an empty replay buffer");
+        let k = seed::below(rng, self.transitions as u64) as usize;
+        let e = self.ends.partition_point(|&end| end <= k);
+        let start = if e == 0 { 0 } else { self.ends[e - 1] };
+        (&self.episodes[e], k - start)
+    }
+}
+
+// ---------------------------------------------------------------------------------------
+// The trainer
+// ---------------------------------------------------------------------------------------
+
+#[derive(Clone, Copy, Debug, Default)]
+struct Sums {
+    updates: u64,
+    td: f64,
+    q: f64,
+    abs_td: f64,
+    grad_norm: f64,
+    episodes: u64,
+    successes: u64,
+    lengths: u64,
+}
+
+/// One sampled batch: the windows ending at `t` and at `t + 1`, with what the targets need.
+#[derive(Clone, Debug, Default)]
+struct Batch {
+    now: WindowBatch,
+    next: WindowBatch,
+    actions: Vec<usize>,
+    rewards: Vec<f32>,
+    terminated: Vec<bool>,
+    q_online_next: Vec<f32>,
+    q_target_next: Vec<f32>,
+    targets: Vec<f32>,
+}
+
+/// DRQN over environments `E`.
+pub struct Drqn<E: Env> {
+    config: DrqnConfig,
+    root: u64,
+    make_env: EnvFactory<E>,
+    n_actions: usize,
+    width: usize,
+    envs: EpisodeEnvs<E>,
+    env_base: u64,
+    histories: Vec<History>,
+    /// The current episode of each environment: actions and rewards so far.
+    current: Vec<(Vec<usize>, Vec<f32>)>,
+    online: LstmQNet,
+    target: LstmQNet,
+    reader: HistoryReader,
+    optimizer: Adam,
+    replay: EpisodeReplay,
+    explore: Pcg64,
+    sampler: Pcg64,
+    env_steps: u64,
+    updates: u64,
+    sums: Sums,
+    batch: Batch,
+    obs_buf: Vec<f32>,
+}
+
+impl<E: Env> std::fmt::Debug for Drqn<E> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Drqn")
+            .field("config", &self.config)
+            .field("root", &self.root)
+            .field("env_steps", &self.env_steps)
+            .field("updates", &self.updates)
+            .finish_non_exhaustive()
+    }
+}
+
+impl<E> Drqn<E>
+where
+    E: Env + Send,
+    E::Obs: Send,
+{
+    /// A fresh run: the online network initialised from `seed::rng(root, &[INIT])` and copied
+    /// to the target network, environments seeded below `derive(root, &[ENV, 0])`, ε-greedy
+    /// draws from `rng(root, &[EXPLORE])`, replay samples from `rng(root, &[BATCH])`.
+    pub fn new(config: DrqnConfig, root: u64, make_env: EnvFactory<E>) -> Result<Self> {
+        config.validate()?;
+        let probe = make_env();
+        let spec = probe.spec();
+        drop(probe);
+        if spec.obs_dim == 0 || spec.n_actions == 0 {
+            return Err(invalid(format!(
+                "the environment has {} observation features and {} actions",
+                spec.obs_dim, spec.n_actions
+            )));
+        }
+        let width = step_width(spec.obs_dim, spec.n_actions);
+        let shape = RecurrentShape {
+            d_in: width,
+            n_actions: spec.n_actions,
+            hidden: config.lstm_hidden,
+            head_hidden: config.q_hidden.clone(),
+            lstm_init: LstmInit::Orthogonal,
+        };
+        let online = LstmQNet::new(&shape, &mut seed::rng(root, &[seed::streams::INIT]), Backend::Auto)?;
+        let target = online.clone();
+        let optimizer = Adam::new(
+            AdamConfig { lr: config.lr, eps: config.adam_eps, ..AdamConfig::default() },
+            online.net().params().as_slice().len(),
+        )?;
+        let env_base = seed::derive(root, &[seed::streams::ENV, 0]);
+        let envs = EpisodeEnvs::new(config.envs, env_base, &*make_env)?;
+        let mut t = Self {
+            reader: HistoryReader::new(config.history, config.envs, width, config.lstm_hidden),
+            histories: (0..config.envs)
+                .map(|_| History::new(spec.obs_dim, spec.n_actions, spec.max_steps + 1))
+                .collect(),
+            current: vec![(Vec::new(), Vec::new()); config.envs],
+            replay: EpisodeReplay::new(config.replay_capacity),
+            config,
+            root,
+            make_env,
+            n_actions: spec.n_actions,
+            width,
+            envs,
+            env_base,
+            online,
+            target,
+            optimizer,
+            explore: seed::rng(root, &[seed::streams::EXPLORE]),
+            sampler: seed::rng(root, &[seed::streams::BATCH]),
+            env_steps: 0,
+            updates: 0,
+            sums: Sums::default(),
+            batch: Batch::default(),
+            obs_buf: vec![0.0; spec.obs_dim],
+        };
+        for e in 0..t.config.envs {
+            t.envs.obs(e).write_features(&mut t.obs_buf);
+            t.histories[e].reset(&t.obs_buf);
+        }
+        Ok(t)
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &DrqnConfig {
+        &self.config
+    }
+
+    /// The online Q-network.
+    pub fn online(&self) -> &LstmQNet {
+        &self.online
+    }
+
+    /// The target Q-network.
+    pub fn target(&self) -> &LstmQNet {
+        &self.target
+    }
+
+    /// The replay buffer.
+    pub fn replay(&self) -> &EpisodeReplay {
+        &self.replay
+    }
+
+    /// Updates done so far.
+    pub fn updates(&self) -> u64 {
+        self.updates
+    }
+
+    // -----------------------------------------------------------------------------------
+    // Acting
+    // -----------------------------------------------------------------------------------
+
+    /// One ε-greedy step of every environment; finished episodes go to the replay buffer.
+    fn act(&mut self) -> Result<()> {
+        let epsilon = self.config.epsilon(self.env_steps);
+        let refs: Vec<&History> = self.histories.iter().collect();
+        let q = self.reader.step(self.online.net_mut(), &refs, false, true);
+        let mut actions = Vec::with_capacity(self.config.envs);
+        for row in q.chunks_exact(self.n_actions) {
+            // Two draws per decision whatever their outcome, so that the stream's position
+            // depends on the number of decisions only.
+            let explore = seed::unit_f32(&mut self.explore) < epsilon;
+            let random = seed::below(&mut self.explore, self.n_actions as u64) as usize;
+            let greedy = policy::argmax(row).ok_or_else(|| AgentsError::Diverged {
+                what: "drqn: a Q-value is not finite while acting".into(),
+            })?;
+            actions.push(if explore { random } else { greedy });
+        }
+        for (e, &a) in actions.iter().enumerate() {
+            let obs_buf = &mut self.obs_buf;
+            let step = self.envs.step(e, a, |_, step| step.obs.write_features(obs_buf))?;
+            self.histories[e].push(a, &self.obs_buf);
+            let (acts, rews) = &mut self.current[e];
+            acts.push(a);
+            rews.push(step.reward);
+            if let Some((ret, len)) = step.finished {
+                self.sums.episodes += 1;
+                self.sums.successes += u64::from(step.terminated && ret > 0.0);
+                self.sums.lengths += u64::from(len);
+                let (actions, rewards) = std::mem::take(&mut self.current[e]);
+                self.replay.push(StoredEpisode {
+                    steps: self.histories[e].steps().to_vec(),
+                    actions,
+                    rewards,
+                    terminated: step.terminated,
+                });
+                self.envs.obs(e).write_features(&mut self.obs_buf);
+                self.histories[e].reset(&self.obs_buf);
+            }
+        }
+        self.env_steps += self.config.envs as u64;
+        Ok(())
+    }
+
+    // -----------------------------------------------------------------------------------
+    // Sampling and targets
+    // -----------------------------------------------------------------------------------
+
+    /// Draws `batch_size` transitions and cuts their windows.
+    fn sample(&mut self) {
+        let n = self.config.history.window();
+        let w = self.width;
+        let mut now: Vec<&[f32]> = Vec::with_capacity(self.config.batch_size);
+        let mut next: Vec<&[f32]> = Vec::with_capacity(self.config.batch_size);
+        let b = &mut self.batch;
+        b.actions.clear();
+        b.rewards.clear();
+        b.terminated.clear();
+        for _ in 0..self.config.batch_size {
+            let (ep, t) = self.replay.sample(&mut self.sampler);
+            now.push(window_ending_at(&ep.steps, w, t, n));
+            next.push(window_ending_at(&ep.steps, w, t + 1, n));
+            b.actions.push(ep.actions[t]);
+            b.rewards.push(ep.rewards[t]);
+            b.terminated.push(ep.terminated && t + 1 == ep.len());
+        }
+        b.now.fill(&now, w);
+        b.next.fill(&next, w);
+    }
+
+    /// The TD targets of the sampled batch: `r + γ · Q_target(h', argmax_a Q_online(h', a))`
+    /// (double Q) or `r + γ · max_a Q_target(h', a)`, none at a terminal transition; a
+    /// truncated one bootstraps from `h'`, the history that ends at the final observation.
+    fn compute_targets(&mut self) {
+        let b = &mut self.batch;
+        let rows = b.rewards.len();
+        let input = b.next.input();
+        b.q_target_next.clear();
+        b.q_target_next.extend_from_slice(self.target.q_values(&input, HeadRows::Last));
+        b.q_online_next.clear();
+        if self.config.double_q {
+            b.q_online_next.extend_from_slice(self.online.q_values(&input, HeadRows::Last));
+        } else {
+            // The target network both picks and evaluates the action.
+            b.q_online_next.extend_from_slice(&b.q_target_next);
+        }
+        b.targets.resize(rows, 0.0);
+        double_q_targets(
+            &b.rewards,
+            &b.terminated,
+            &b.q_online_next,
+            &b.q_target_next,
+            self.n_actions,
+            self.config.gamma,
+            &mut b.targets,
+        );
+    }
+
+    // -----------------------------------------------------------------------------------
+    // Update
+    // -----------------------------------------------------------------------------------
+
+    /// One gradient step on a fresh batch, and the target copy when due.
+    fn update(&mut self) -> Result<()> {
+        self.sample();
+        self.compute_targets();
+        let b = &self.batch;
+        let input = b.now.input();
+        let stats = self.online.td_loss_and_grad(
+            &input,
+            HeadRows::Last,
+            &b.actions,
+            &b.targets,
+            self.config.huber_delta,
+            None,
+        );
+        if !stats.loss.is_finite() {
+            return Err(AgentsError::Diverged { what: format!("drqn: the TD loss is {}", stats.loss) });
+        }
+        let q = self.online.net().seq_output(0);
+        let q_taken: f64 =
+            b.actions.iter().enumerate().map(|(i, &a)| f64::from(q[i * self.n_actions + a])).sum();
+        let (norm, coef) = clip_coefficient(&[self.online.net().grads()], self.config.max_grad_norm);
+        let (params, grads) = self.online.net_mut().params_and_grads();
+        self.optimizer.step_scaled(params, grads, coef);
+        self.updates += 1;
+        if self.updates.is_multiple_of(self.config.target_update_every) {
+            self.target.copy_params_from(&self.online);
+        }
+        let s = &mut self.sums;
+        s.updates += 1;
+        s.td += f64::from(stats.loss);
+        s.abs_td += f64::from(stats.mean_abs_td);
+        s.q += q_taken / b.actions.len().max(1) as f64;
+        s.grad_norm += f64::from(norm);
+        Ok(())
+    }
+
+    /// The TD targets [`Drqn`] would train its next batch on, with the windows they were
+    /// computed from, drawn from a clone of the sampling stream (nothing of the run changes).
+    /// For tests: `(now windows, next windows, actions, rewards, terminated, targets)`.
+    #[allow(clippy::type_complexity)]
+    pub fn peek_targets(
+        &mut self,
+    ) -> (Vec<Vec<f32>>, Vec<Vec<f32>>, Vec<usize>, Vec<f32>, Vec<bool>, Vec<f32>) {
+        let saved = self.sampler.clone();
+        let n = self.config.history.window();
+        let mut probe = saved.clone();
+        let (mut now, mut next) = (Vec::new(), Vec::new());
+        for _ in 0..self.config.batch_size {
+            let (ep, t) = self.replay.sample(&mut probe);
+            now.push(window_ending_at(&ep.steps, self.width, t, n).to_vec());
+            next.push(window_ending_at(&ep.steps, self.width, t + 1, n).to_vec());
+        }
+        self.sample();
+        self.compute_targets();
+        self.sampler = saved;
+        let b = &self.batch;
+        (now, next, b.actions.clone(), b.rewards.clone(), b.terminated.clone(), b.targets.clone())
+    }
+
+    /// Sets the target network's parameters (tests: make it differ from the online one).
+    pub fn target_mut(&mut self) -> &mut LstmQNet {
+        &mut self.target
+    }
+
+    fn rebuild_current(&mut self, snapshot: &[SlotSnapshot]) -> Result<()> {
+        let mut obs = vec![0.0f32; self.obs_buf.len()];
+        let (histories, current) = (&mut self.histories, &mut self.current);
+        history_reader::replay_episodes(&*self.make_env, self.env_base, snapshot, |i, _, o, act| {
+            o.write_features(&mut obs);
+            match act {
+                None => {
+                    histories[i].reset(&obs);
+                    current[i] = (Vec::new(), Vec::new());
+                }
+                Some((a, r)) => {
+                    histories[i].push(a, &obs);
+                    current[i].0.push(a);
+                    current[i].1.push(r);
+                }
+            }
+        })
+    }
+}
+
+impl<E> Trainer for Drqn<E>
+where
+    E: Env + Send,
+    E::Obs: Send,
+{
+    fn threads(&self) -> usize {
+        1
+    }
+
+    fn env_steps(&self) -> u64 {
+        self.env_steps
+    }
+
+    fn train_until(&mut self, target: u64, progress: &mut dyn FnMut(u64)) -> Result<()> {
+        let mut last = Instant::now();
+        while self.env_steps < target {
+            self.act()?;
+            while self.updates < self.config.updates_due(self.env_steps) && self.replay.transitions() > 0 {
+                self.update()?;
+            }
+            if last.elapsed().as_millis() >= 200 {
+                progress(self.env_steps);
+                last = Instant::now();
+            }
+        }
+        progress(self.env_steps);
+        Ok(())
+    }
+
+    fn evaluate(&mut self, episodes: u64, seed: u64, greedy: bool) -> Result<EvalStats> {
+        let epsilon = if greedy { 0.0 } else { self.config.eval_epsilon };
+        let n_actions = self.n_actions;
+        history_reader::evaluate_histories(
+            self.online.net_mut(),
+            self.config.history,
+            &*self.make_env,
+            episodes,
+            seed,
+            |row, rng| {
+                let explore = seed::unit_f32(rng) < epsilon;
+                let random = seed::below(rng, n_actions as u64) as usize;
+                policy::argmax(row).map(|a| if explore { random } else { a })
+            },
+        )
+    }
+
+    fn metric_names(&self) -> Vec<String> {
+        METRICS.iter().map(|s| s.to_string()).collect()
+    }
+
+    fn take_metrics(&mut self) -> Vec<f64> {
+        let s = std::mem::take(&mut self.sums);
+        let per_update = |v: f64| if s.updates > 0 { v / s.updates as f64 } else { f64::NAN };
+        let per_episode = |v: f64| if s.episodes > 0 { v / s.episodes as f64 } else { f64::NAN };
+        vec![
+            per_update(s.td),
+            per_update(s.q),
+            per_update(s.abs_td),
+            per_update(s.grad_norm),
+            f64::from(self.config.epsilon(self.env_steps)),
+            per_episode(s.successes as f64),
+            per_episode(s.lengths as f64),
+            s.episodes as f64,
+            s.updates as f64,
+            f64::from(self.optimizer.learning_rate()),
+        ]
+    }
+
+    fn checkpoint(&self) -> Result<Checkpoint> {
+        let p = PREFIX;
+        let mut ck = Checkpoint::new();
+        ck.manifest.config = serde_json::to_value(&self.config)?;
+        ck.put_params(&format!("{p}/online"), self.online.net().params());
+        ck.put_params(&format!("{p}/target"), self.target.net().params());
+        ck.put_optimizer(&format!("{p}/adam"), &self.optimizer, self.online.net().params());
+        ck.put_rng(&format!("{p}/explore"), &self.explore);
+        ck.put_rng(&format!("{p}/sampler"), &self.sampler);
+        history_reader::put_envs(&mut ck, p, &self.envs);
+        if self.config.history == HistoryLen::Full {
+            history_reader::put_state(&mut ck, &format!("{p}/state"), self.reader.state());
+        }
+        // The replay buffer, as flat tensors (an action or length is exact in f32).
+        let (mut steps, mut actions, mut rewards, mut lengths, mut terminated) =
+            (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
+        for e in self.replay.episodes() {
+            steps.extend_from_slice(&e.steps);
+            actions.extend(e.actions.iter().map(|&a| a as f32));
+            rewards.extend_from_slice(&e.rewards);
+            lengths.push(e.len() as f32);
+            terminated.push(f32::from(u8::from(e.terminated)));
+        }
+        ck.put_tensor(&format!("{p}/replay/steps"), &[steps.len()], &steps);
+        ck.put_tensor(&format!("{p}/replay/actions"), &[actions.len()], &actions);
+        ck.put_tensor(&format!("{p}/replay/rewards"), &[rewards.len()], &rewards);
+        ck.put_tensor(&format!("{p}/replay/lengths"), &[lengths.len()], &lengths);
+        ck.put_tensor(&format!("{p}/replay/terminated"), &[terminated.len()], &terminated);
+        let counters = &mut ck.manifest.counters;
+        counters.insert("env_steps".into(), self.env_steps);
+        counters.insert(format!("{p}/updates"), self.updates);
+        counters.insert(format!("{p}/root_seed"), self.root);
+        Ok(ck)
+    }
+
+    fn restore(&mut self, ck: &Checkpoint) -> Result<()> {
+        let p = PREFIX;
+        let root = history_reader::counter(ck, &format!("{p}/root_seed"))?;
+        if root != self.root {
+            return Err(AgentsError::IncompatibleCheckpoint {
+                what: format!("saved by a run with seed {root}, this run has seed {}", self.root),
+            });
+        }
+        let mut online = self.online.net().params().clone();
+        ck.load_params(&format!("{p}/online"), &mut online)?;
+        let mut target = self.target.net().params().clone();
+        ck.load_params(&format!("{p}/target"), &mut target)?;
+        let mut optimizer = self.optimizer.clone();
+        ck.load_optimizer(&format!("{p}/adam"), &mut optimizer, &online)?;
+        let explore = ck.rng(&format!("{p}/explore"))?;
+        let sampler = ck.rng(&format!("{p}/sampler"))?;
+        let snapshot = history_reader::load_envs(ck, p, self.config.envs)?;
+        let state = if self.config.history == HistoryLen::Full {
+            Some(history_reader::load_state(
+                ck,
+                &format!("{p}/state"),
+                self.config.envs,
+                self.config.lstm_hidden,
+            )?)
+        } else {
+            None
+        };
+        let replay = self.read_replay(ck)?;
+        let env_steps = history_reader::counter(ck, "env_steps")?;
+        let updates = history_reader::counter(ck, &format!("{p}/updates"))?;
+        self.envs.restore(&snapshot)?;
+        self.rebuild_current(&snapshot)?;
+        self.online.net_mut().params_mut().copy_from(&online);
+        self.target.net_mut().params_mut().copy_from(&target);
+        self.optimizer = optimizer;
+        self.explore = explore;
+        self.sampler = sampler;
+        if let Some(s) = state {
+            self.reader.set_state(s);
+        }
+        self.replay = replay;
+        self.env_steps = env_steps;
+        self.updates = updates;
+        self.sums = Sums::default();
+        Ok(())
+    }
+}
+
+impl<E: Env> Drqn<E> {
+    /// The replay buffer of a checkpoint, every length and action checked.
+    fn read_replay(&self, ck: &Checkpoint) -> Result<EpisodeReplay> {
+        let p = PREFIX;
+        let bad = |what: String| AgentsError::IncompatibleCheckpoint { what };
+        let (_, steps) = ck.tensor(&format!("{p}/replay/steps"))?;
+        let (_, actions) = ck.tensor(&format!("{p}/replay/actions"))?;
+        let (_, rewards) = ck.tensor(&format!("{p}/replay/rewards"))?;
+        let (_, lengths) = ck.tensor(&format!("{p}/replay/lengths"))?;
+        let (_, terminated) = ck.tensor(&format!("{p}/replay/terminated"))?;
+        if terminated.len() != lengths.len() {
+            return Err(bad("replay: one terminal flag per episode".into()));
+        }
+        let mut replay = EpisodeReplay::new(self.config.replay_capacity);
+        let (mut s0, mut a0) = (0usize, 0usize);
+        for (&len, &term) in lengths.iter().zip(&terminated) {
+            if !(len.is_finite() && len >= 1.0 && len.fract() == 0.0 && len < 16_777_216.0) {
+                return Err(bad(format!("replay: episode length {len} is not a positive integer")));
+            }
+            let len = len as usize;
+            let n_steps = (len + 1) * self.width;
+            let steps =
+                steps.get(s0..s0 + n_steps).ok_or_else(|| bad("replay: step inputs are truncated".into()))?;
+            let acts =
+                actions.get(a0..a0 + len).ok_or_else(|| bad("replay: actions are truncated".into()))?;
+            let rews =
+                rewards.get(a0..a0 + len).ok_or_else(|| bad("replay: rewards are truncated".into()))?;
+            let acts = acts
+                .iter()
+                .map(|&a| {
+                    if a.is_finite() && a >= 0.0 && a.fract() == 0.0 && (a as usize) < self.n_actions {
+                        Ok(a as usize)
+                    } else {
+                        Err(bad(format!("replay: {a} is not an action")))
+                    }
+                })
+                .collect::<Result<Vec<_>>>()?;
+            replay.push(StoredEpisode {
+                steps: steps.to_vec(),
+                actions: acts,
+                rewards: rews.to_vec(),
+                terminated: term != 0.0,
+            });
+            s0 += n_steps;
+            a0 += len;
+        }
+        if s0 != steps.len() || a0 != actions.len() || a0 != rewards.len() {
+            return Err(bad("replay: tensors hold more than the episodes they describe".into()));
+        }
+        Ok(replay)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn episode(len: usize, tag: f32) -> StoredEpisode {
+        StoredEpisode {
+            steps: vec![tag; (len + 1) * 2],
+            actions: vec![0; len],
+            rewards: vec![tag; len],
+            terminated: true,
+        }
+    }
+
+    #[test]
+    fn replay_evicts_whole_old_episodes_and_samples_every_transition_uniformly() {
+        let mut r = EpisodeReplay::new(10);
+        r.push(episode(4, 1.0));
+        r.push(episode(3, 2.0));
+        r.push(episode(5, 3.0));
+        // 12 > 10: the first episode went.
+        assert_eq!(r.transitions(), 8);
+        assert_eq!(r.episodes().map(|e| e.rewards[0]).collect::<Vec<_>>(), vec![2.0, 3.0]);
+        let mut rng = seed::rng(1, &[]);
+        let mut counts = [0usize; 8];
+        for _ in 0..16_000 {
+            let (e, t) = r.sample(&mut rng);
+            let k = if e.rewards[0] == 2.0 { t } else { 3 + t };
+            counts[k] += 1;
+        }
+        for c in counts {
+            assert!((c as f64 / 2000.0 - 1.0).abs() < 0.1, "{counts:?}");
+        }
+    }
+
+    #[test]
+    fn epsilon_decays_linearly_then_stays() {
+        let c = DrqnConfig {
+            epsilon_start: 1.0,
+            epsilon_end: 0.1,
+            epsilon_decay_steps: 100,
+            ..DrqnConfig::default()
+        };
+        assert_eq!(c.epsilon(0), 1.0);
+        assert!((c.epsilon(50) - 0.55).abs() < 1e-6);
+        assert!((c.epsilon(100) - 0.1).abs() < 1e-6);
+        assert!((c.epsilon(10_000) - 0.1).abs() < 1e-6);
+        let c = DrqnConfig { learning_starts: 100, train_every: 16, ..DrqnConfig::default() };
+        assert_eq!(
+            (c.updates_due(99), c.updates_due(116), c.updates_due(131), c.updates_due(132)),
+            (0, 1, 1, 2)
+        );
+    }
+}

@@ -1,0 +1,180 @@
+//! Asymmetric A2C on environments with known answers: with each critic it learns to recall a
+//! cue only memory can recall (and cannot with a one-step window), its critic bootstraps at
+//! truncation and not at termination, a run is bit-reproducible from its seed, and a restored
+//! checkpoint continues the run exactly.
+
+mod memory_envs;
+
+use agents::asym_a2c::{AsymA2c, AsymA2cConfig, CriticKind};
+use agents::history::HistoryLen;
+use agents::trainer::{PrivilegedFeatures, Trainer};
+use agents::{AgentsError, Checkpoint};
+use memory_envs::{CueRecall, Endless};
+
+fn small(critic: CriticKind, history: HistoryLen) -> AsymA2cConfig {
+    AsymA2cConfig {
+        critic,
+        history,
+        lstm_hidden: 32,
+        actor_hidden: vec![32],
+        critic_hidden: vec![32],
+        critic_lstm_hidden: 32,
+        lr: 3e-3,
+        ..AsymA2cConfig::default()
+    }
+}
+
+fn recall_trainer(config: AsymA2cConfig, seed: u64, n_cues: usize) -> AsymA2c<CueRecall, PrivilegedFeatures> {
+    AsymA2c::new(config, seed, Box::new(move || CueRecall::new(n_cues, 4)), PrivilegedFeatures).unwrap()
+}
+
+/// Greedy recall before and after `steps` of training, over 400 evaluation episodes.
+fn recall(config: AsymA2cConfig, seed: u64, n_cues: usize, steps: u64) -> (f64, f64) {
+    let mut t = recall_trainer(config, seed, n_cues);
+    let before = t.evaluate(400, 7, true).unwrap().success_rate;
+    t.train_until(steps, &mut |_| {}).unwrap();
+    (before, t.evaluate(400, 7, true).unwrap().success_rate)
+}
+
+#[test]
+fn learns_to_recall_one_of_four_cues_with_each_critic() {
+    for critic in [CriticKind::Privileged, CriticKind::HistoryPrivileged] {
+        let (before, after) = recall(small(critic, HistoryLen::Window(16)), 1, 4, 40_000);
+        assert!(before < 0.5, "{critic:?}: the untrained actor already recalls: {before}");
+        assert!(after >= 0.98, "{critic:?}: recall {after} after training");
+    }
+}
+
+#[test]
+fn learns_to_recall_with_the_state_carried_over_the_episode() {
+    let (before, after) = recall(small(CriticKind::HistoryPrivileged, HistoryLen::Full), 2, 2, 30_000);
+    assert!(before < 0.75, "{before}");
+    assert!(after >= 0.98, "recall {after}");
+}
+
+#[test]
+fn a_one_step_window_cannot_recall() {
+    // The same agent reading only the current step sees the query without the cue: what
+    // the recall tests measure is memory.
+    let (_, after) = recall(small(CriticKind::Privileged, HistoryLen::Window(1)), 1, 4, 40_000);
+    assert!(after < 0.4, "recall {after} without memory (chance is 0.25)");
+}
+
+/// The critic's values of the current states after training on [`Endless`] episodes of 10
+/// steps with γ = 0.9, to `steps` (the 16 environments move in lock-step, so all are at step
+/// `steps / 16 mod 10`).
+fn endless_values(critic: CriticKind, terminates: bool, steps: u64) -> Vec<f32> {
+    let config = AsymA2cConfig { gamma: 0.9, ..small(critic, HistoryLen::Window(16)) };
+    let mut t =
+        AsymA2c::new(config, 3, Box::new(move || Endless::new(10, terminates)), PrivilegedFeatures).unwrap();
+    t.train_until(steps, &mut |_| {}).unwrap();
+    t.current_values()
+}
+
+fn all_near(values: &[f32], want: f32, tol: f32, what: &str) {
+    for v in values {
+        assert!((v - want).abs() < tol, "{what}: V = {v}, want {want} ({values:?})");
+    }
+}
+
+#[test]
+fn the_critic_bootstraps_at_truncation_and_not_at_termination() {
+    // Truncated after 10 steps, reward 1 every step: the value is 1 / (1 − 0.9) = 10 at
+    // every step, for the state critic (which cannot tell the time) and the history critic
+    // (which can). 24,000 steps = 1,500 decisions per environment: step 0 of an episode.
+    all_near(&endless_values(CriticKind::Privileged, false, 24_000), 10.0, 1.0, "V(s), truncated");
+    all_near(&endless_values(CriticKind::HistoryPrivileged, false, 24_000), 10.0, 1.0, "V(h, s), truncated");
+    // Terminated after 10 steps: the history critic sees the time and must learn
+    // (1 − 0.9^(10 − t)) / 0.1: 6.51 at t = 0, 4.10 at t = 5; a critic that bootstrapped
+    // there would say 10.
+    all_near(
+        &endless_values(CriticKind::HistoryPrivileged, true, 24_000),
+        6.513,
+        0.5,
+        "V(h_0, s), terminated",
+    );
+    all_near(
+        &endless_values(CriticKind::HistoryPrivileged, true, 24_080),
+        4.095,
+        0.5,
+        "V(h_5, s), terminated",
+    );
+}
+
+fn bits(t: &AsymA2c<CueRecall, PrivilegedFeatures>) -> (Vec<u32>, Vec<u32>) {
+    (
+        t.actor().params().as_slice().iter().map(|x| x.to_bits()).collect(),
+        t.critic_params().as_slice().iter().map(|x| x.to_bits()).collect(),
+    )
+}
+
+#[test]
+fn one_seed_gives_one_run_bit_for_bit() {
+    for history in [HistoryLen::Window(16), HistoryLen::Full] {
+        let run = |seed| {
+            let mut t = recall_trainer(small(CriticKind::HistoryPrivileged, history), seed, 4);
+            t.train_until(4_000, &mut |_| {}).unwrap();
+            let m: Vec<u64> = t.take_metrics().iter().map(|x| x.to_bits()).collect();
+            (bits(&t), m, t.evaluate(50, 1, false).unwrap())
+        };
+        let (a, b, c) = (run(5), run(5), run(6));
+        assert_eq!(a, b, "{history:?}");
+        assert_ne!(a.0, c.0, "{history:?}: another seed gives another run");
+    }
+}
+
+#[test]
+fn a_restored_checkpoint_continues_the_run_exactly() {
+    for (critic, history) in [
+        (CriticKind::Privileged, HistoryLen::Window(16)),
+        (CriticKind::HistoryPrivileged, HistoryLen::Window(16)),
+        (CriticKind::HistoryPrivileged, HistoryLen::Full),
+    ] {
+        let config = small(critic, history);
+        let mut straight = recall_trainer(config.clone(), 9, 4);
+        straight.train_until(6_000, &mut |_| {}).unwrap();
+
+        let mut first = recall_trainer(config.clone(), 9, 4);
+        // 2,960 steps: the environments are mid-episode, so the histories must be rebuilt.
+        first.train_until(2_960, &mut |_| {}).unwrap();
+        let bytes = first.checkpoint().unwrap().to_bytes().unwrap();
+        drop(first);
+        let mut resumed = recall_trainer(config.clone(), 9, 4);
+        resumed.restore(&Checkpoint::from_bytes(&bytes).unwrap()).unwrap();
+        assert_eq!(resumed.env_steps(), 2_960);
+        resumed.train_until(6_000, &mut |_| {}).unwrap();
+        assert_eq!(bits(&resumed), bits(&straight), "{critic:?} {history:?}");
+        assert_eq!(resumed.evaluate(50, 2, false).unwrap(), straight.evaluate(50, 2, false).unwrap());
+    }
+}
+
+#[test]
+fn a_checkpoint_of_another_run_is_refused_and_changes_nothing() {
+    let mut a = recall_trainer(small(CriticKind::Privileged, HistoryLen::Window(16)), 1, 4);
+    a.train_until(800, &mut |_| {}).unwrap();
+    let ck = a.checkpoint().unwrap();
+    let mut other_seed = recall_trainer(small(CriticKind::Privileged, HistoryLen::Window(16)), 2, 4);
+    let before = bits(&other_seed);
+    assert!(matches!(other_seed.restore(&ck), Err(AgentsError::IncompatibleCheckpoint { .. })));
+    assert_eq!(bits(&other_seed), before);
+    // Another critic: its tensors do not fit.
+    let mut other_critic = recall_trainer(small(CriticKind::HistoryPrivileged, HistoryLen::Window(16)), 1, 4);
+    assert!(other_critic.restore(&ck).is_err());
+}
+
+#[test]
+fn impossible_configs_are_refused_by_name() {
+    let bad = |c: AsymA2cConfig| {
+        AsymA2c::new(c, 0, Box::new(|| CueRecall::new(2, 4)), PrivilegedFeatures).unwrap_err().to_string()
+    };
+    assert!(bad(AsymA2cConfig { envs: 0, ..AsymA2cConfig::default() }).contains("asym_a2c.envs"));
+    assert!(bad(AsymA2cConfig { lr: f32::NAN, ..AsymA2cConfig::default() }).contains("asym_a2c.lr"));
+    assert!(
+        bad(AsymA2cConfig { history: HistoryLen::Window(0), ..AsymA2cConfig::default() })
+            .contains("asym_a2c.history")
+    );
+    assert!(
+        bad(AsymA2cConfig { critic_hidden: vec![8, 0], ..AsymA2cConfig::default() })
+            .contains("critic_hidden[1]")
+    );
+}

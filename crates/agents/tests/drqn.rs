@@ -1,0 +1,181 @@
+//! DRQN on environments with known answers: it learns to recall a cue only memory can recall
+//! (and cannot with a one-step window), its targets read the target network at the online
+//! network's argmax, truncation bootstraps and termination does not, a run is bit-reproducible
+//! from its seed, and a restored checkpoint (replay buffer included) continues it exactly.
+
+mod memory_envs;
+
+use agents::drqn::{Drqn, DrqnConfig};
+use agents::history::HistoryLen;
+use agents::nn::HeadRows;
+use agents::trainer::Trainer;
+use agents::{Checkpoint, LstmQNet, SeqInput};
+use memory_envs::{CueRecall, Endless};
+
+fn small(history: HistoryLen) -> DrqnConfig {
+    DrqnConfig {
+        history,
+        lstm_hidden: 32,
+        q_hidden: vec![32],
+        lr: 1e-3,
+        learning_starts: 500,
+        train_every: 4,
+        target_update_every: 100,
+        replay_capacity: 20_000,
+        epsilon_decay_steps: 10_000,
+        ..DrqnConfig::default()
+    }
+}
+
+fn recall_trainer(config: DrqnConfig, seed: u64) -> Drqn<CueRecall> {
+    Drqn::new(config, seed, Box::new(|| CueRecall::new(4, 4))).unwrap()
+}
+
+fn recall(history: HistoryLen, steps: u64) -> (f64, f64) {
+    let mut t = recall_trainer(small(history), 1);
+    let before = t.evaluate(400, 7, true).unwrap().success_rate;
+    t.train_until(steps, &mut |_| {}).unwrap();
+    (before, t.evaluate(400, 7, true).unwrap().success_rate)
+}
+
+#[test]
+fn learns_to_recall_one_of_four_cues() {
+    for history in [HistoryLen::Window(16), HistoryLen::Full] {
+        let (before, after) = recall(history, 5_000);
+        assert!(before < 0.5, "{history:?}: the untrained net already recalls: {before}");
+        assert!(after >= 0.98, "{history:?}: recall {after}");
+    }
+}
+
+#[test]
+fn a_one_step_window_cannot_recall() {
+    let (_, after) = recall(HistoryLen::Window(1), 5_000);
+    assert!(after < 0.4, "recall {after} without memory (chance is 0.25)");
+}
+
+fn q_of(net: &mut LstmQNet, window: &[f32], width: usize) -> Vec<f32> {
+    let input = SeqInput { x: window, steps: window.len() / width, batch: 1, init: None, masks: None };
+    net.q_values(&input, HeadRows::Last).to_vec()
+}
+
+fn argmax(v: &[f32]) -> usize {
+    (0..v.len()).fold(0, |b, i| if v[i] > v[b] { i } else { b })
+}
+
+#[test]
+fn targets_read_the_target_network_at_the_online_argmax() {
+    // The target network is never synchronised, so it stays at its initial weights while
+    // the online one trains: the two disagree, and the targets say which was read.
+    let config = DrqnConfig { target_update_every: u64::MAX, gamma: 0.9, ..small(HistoryLen::Window(16)) };
+    let mut t = recall_trainer(config, 4);
+    t.train_until(2_000, &mut |_| {}).unwrap();
+    let (mut online, mut target) = (t.online().clone(), t.target().clone());
+    let (_, next, _, rewards, terminated, targets) = t.peek_targets();
+    let width = 5 + 4;
+    let (mut double, mut differs_from_online, mut differs_from_max_target) = (0, 0, 0);
+    for i in 0..targets.len() {
+        let q_on = q_of(&mut online, &next[i], width);
+        let q_tg = q_of(&mut target, &next[i], width);
+        let want = if terminated[i] { rewards[i] } else { rewards[i] + 0.9 * q_tg[argmax(&q_on)] };
+        assert!((targets[i] - want).abs() < 1e-5, "row {i}: target {} want {want}", targets[i]);
+        if !terminated[i] {
+            double += 1;
+            let online_max = rewards[i] + 0.9 * q_on[argmax(&q_on)];
+            let target_max = rewards[i] + 0.9 * q_tg[argmax(&q_tg)];
+            differs_from_online += usize::from((targets[i] - online_max).abs() > 1e-3);
+            differs_from_max_target += usize::from((targets[i] - target_max).abs() > 1e-3);
+        }
+    }
+    // The check above would pass for any of the three rules if the networks agreed.
+    assert!(
+        double > 0 && differs_from_online > 0 && differs_from_max_target > 0,
+        "{double} {differs_from_online} {differs_from_max_target}"
+    );
+    // The sampling stream was not consumed: the run continues as if nothing was asked.
+    let mut twin = recall_trainer(
+        DrqnConfig { target_update_every: u64::MAX, gamma: 0.9, ..small(HistoryLen::Window(16)) },
+        4,
+    );
+    twin.train_until(2_000, &mut |_| {}).unwrap();
+    t.train_until(3_000, &mut |_| {}).unwrap();
+    twin.train_until(3_000, &mut |_| {}).unwrap();
+    assert_eq!(params(t.online()), params(twin.online()));
+}
+
+#[test]
+fn truncation_bootstraps_and_termination_does_not() {
+    // Reward 1 on each of 10 steps, γ = 0.9: Q(h_0, ·) is 10 when the 10th step truncates,
+    // (1 − 0.9^10) / 0.1 = 6.51 when it terminates.
+    for (terminates, want) in [(false, 10.0f32), (true, 6.513)] {
+        let config = DrqnConfig { gamma: 0.9, target_update_every: 50, ..small(HistoryLen::Window(16)) };
+        let mut t = Drqn::new(config, 2, Box::new(move || Endless::new(10, terminates))).unwrap();
+        t.train_until(20_000, &mut |_| {}).unwrap();
+        let mut net = t.online().clone();
+        let first = [1.0f32, 0.0, 0.0];
+        for q in q_of(&mut net, &first, 3) {
+            assert!((q - want).abs() < 0.7, "terminates {terminates}: Q(h_0) = {q}, want {want}");
+        }
+    }
+}
+
+fn params(q: &LstmQNet) -> Vec<u32> {
+    q.net().params().as_slice().iter().map(|x| x.to_bits()).collect()
+}
+
+#[test]
+fn one_seed_gives_one_run_bit_for_bit() {
+    for history in [HistoryLen::Window(16), HistoryLen::Full] {
+        let run = |seed| {
+            let mut t = recall_trainer(small(history), seed);
+            t.train_until(2_000, &mut |_| {}).unwrap();
+            let m: Vec<u64> = t.take_metrics().iter().map(|x| x.to_bits()).collect();
+            (params(t.online()), params(t.target()), m, t.evaluate(50, 1, false).unwrap())
+        };
+        let (a, b, c) = (run(5), run(5), run(6));
+        assert_eq!(a, b, "{history:?}");
+        assert_ne!(a.0, c.0, "{history:?}");
+    }
+}
+
+#[test]
+fn a_restored_checkpoint_continues_the_run_exactly() {
+    for history in [HistoryLen::Window(16), HistoryLen::Full] {
+        let mut straight = recall_trainer(small(history), 9);
+        straight.train_until(3_200, &mut |_| {}).unwrap();
+        let mut first = recall_trainer(small(history), 9);
+        // 1,504 steps: 94 decisions per environment, mid-episode (episodes are 6 steps).
+        first.train_until(1_504, &mut |_| {}).unwrap();
+        assert!(first.replay().transitions() > 0 && first.updates() > 0);
+        let bytes = first.checkpoint().unwrap().to_bytes().unwrap();
+        drop(first);
+        let mut resumed = recall_trainer(small(history), 9);
+        resumed.restore(&Checkpoint::from_bytes(&bytes).unwrap()).unwrap();
+        resumed.train_until(3_200, &mut |_| {}).unwrap();
+        assert_eq!(params(resumed.online()), params(straight.online()), "{history:?}");
+        assert_eq!(params(resumed.target()), params(straight.target()), "{history:?}");
+        assert_eq!(resumed.evaluate(50, 2, false).unwrap(), straight.evaluate(50, 2, false).unwrap());
+    }
+}
+
+#[test]
+fn a_corrupted_replay_buffer_is_refused() {
+    let mut t = recall_trainer(small(HistoryLen::Window(16)), 1);
+    t.train_until(800, &mut |_| {}).unwrap();
+    let mut ck = t.checkpoint().unwrap();
+    let (_, mut acts) = ck.tensor("drqn/replay/actions").unwrap();
+    acts[3] = 7.0; // not an action of a 4-action environment
+    ck.put_tensor("drqn/replay/actions", &[acts.len()], &acts);
+    let mut fresh = recall_trainer(small(HistoryLen::Window(16)), 1);
+    let err = fresh.restore(&ck).unwrap_err().to_string();
+    assert!(err.contains("not an action"), "{err}");
+    assert_eq!(fresh.env_steps(), 0);
+}
+
+#[test]
+fn impossible_configs_are_refused_by_name() {
+    let bad = |c: DrqnConfig| Drqn::new(c, 0, Box::new(|| CueRecall::new(2, 4))).unwrap_err().to_string();
+    assert!(bad(DrqnConfig { batch_size: 0, ..DrqnConfig::default() }).contains("drqn.batch_size"));
+    assert!(bad(DrqnConfig { epsilon_end: 1.5, ..DrqnConfig::default() }).contains("drqn.epsilon_end"));
+    assert!(bad(DrqnConfig { train_every: 0, ..DrqnConfig::default() }).contains("drqn.train_every"));
+    assert!(bad(DrqnConfig { lr: -1.0, ..DrqnConfig::default() }).contains("drqn.lr"));
+}
