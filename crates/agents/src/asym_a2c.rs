@@ -79,6 +79,9 @@ pub struct AsymA2cConfig {
     pub gamma: f32,
     /// RMSprop learning rate. Source: ikostrikov (7e-4).
     pub lr: f32,
+    /// Anneal the learning rate linearly to 0 over the run's step budget. Mnih et al. anneal
+    /// to 0; ikostrikov's default is off (false), as for the experts.
+    pub lr_anneal: bool,
     /// RMSprop α. Source: ikostrikov (0.99).
     pub rmsprop_alpha: f32,
     /// RMSprop ε. Source: ikostrikov (1e-5).
@@ -111,6 +114,7 @@ impl Default for AsymA2cConfig {
             rollout_len: 5,
             gamma: 0.99,
             lr: 7e-4,
+            lr_anneal: false,
             rmsprop_alpha: 0.99,
             rmsprop_eps: 1e-5,
             entropy_coef: 0.01,
@@ -271,6 +275,7 @@ struct Sums {
 /// Asymmetric A2C over environments `E` whose critic reads the privileged features `X`.
 pub struct AsymA2c<E: Privileged, X: Features<E>> {
     config: AsymA2cConfig,
+    budget: u64,
     root: u64,
     make_env: EnvFactory<E>,
     features: X,
@@ -323,8 +328,14 @@ where
 {
     /// A fresh run: the actor initialised from `seed::rng(root, &[INIT, 0])`, the critic from
     /// `[INIT, 1]`, environments seeded below `derive(root, &[ENV, 0])`, actions drawn from
-    /// `rng(root, &[ACT, 0])`.
-    pub fn new(config: AsymA2cConfig, root: u64, make_env: EnvFactory<E>, features: X) -> Result<Self> {
+    /// `rng(root, &[ACT, 0])`. `budget` is the run's total step budget (for `lr_anneal`).
+    pub fn new(
+        config: AsymA2cConfig,
+        budget: u64,
+        root: u64,
+        make_env: EnvFactory<E>,
+        features: X,
+    ) -> Result<Self> {
         config.validate()?;
         let probe = make_env();
         let spec = probe.spec();
@@ -390,6 +401,7 @@ where
             actor_reader: HistoryReader::new(config.history, b, width, config.lstm_hidden),
             histories: (0..b).map(|_| History::new(obs_dim, n_actions, spec.max_steps + 1)).collect(),
             config,
+            budget,
             root,
             make_env,
             features,
@@ -648,6 +660,13 @@ where
             }
         };
         let (norm, coef) = clip_coefficient(&[self.actor.grads(), critic_grads], c.max_grad_norm);
+        if c.lr_anneal {
+            // The rate of the update that brings the run to `env_steps` (A3C's schedule).
+            let left = 1.0 - (self.env_steps.min(self.budget) as f64 / self.budget.max(1) as f64);
+            let lr = (f64::from(c.lr) * left) as f32;
+            self.actor_opt.set_learning_rate(lr);
+            self.critic_opt.set_learning_rate(lr);
+        }
         let (params, grads) = self.actor.params_and_grads();
         self.actor_opt.step_scaled(params, grads, coef);
         match &mut self.critic {

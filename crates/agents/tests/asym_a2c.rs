@@ -25,7 +25,8 @@ fn small(critic: CriticKind, history: HistoryLen) -> AsymA2cConfig {
 }
 
 fn recall_trainer(config: AsymA2cConfig, seed: u64, n_cues: usize) -> AsymA2c<CueRecall, PrivilegedFeatures> {
-    AsymA2c::new(config, seed, Box::new(move || CueRecall::new(n_cues, 4)), PrivilegedFeatures).unwrap()
+    AsymA2c::new(config, 1_000_000, seed, Box::new(move || CueRecall::new(n_cues, 4)), PrivilegedFeatures)
+        .unwrap()
 }
 
 /// Greedy recall before and after `steps` of training, over 400 evaluation episodes.
@@ -65,8 +66,14 @@ fn a_one_step_window_cannot_recall() {
 /// `steps / 16 mod 10`).
 fn endless_values(critic: CriticKind, terminates: bool, steps: u64) -> Vec<f32> {
     let config = AsymA2cConfig { gamma: 0.9, ..small(critic, HistoryLen::Window(16)) };
-    let mut t =
-        AsymA2c::new(config, 3, Box::new(move || Endless::new(10, terminates)), PrivilegedFeatures).unwrap();
+    let mut t = AsymA2c::new(
+        config,
+        1_000_000,
+        3,
+        Box::new(move || Endless::new(10, terminates)),
+        PrivilegedFeatures,
+    )
+    .unwrap();
     t.train_until(steps, &mut |_| {}).unwrap();
     t.current_values()
 }
@@ -165,7 +172,9 @@ fn a_checkpoint_of_another_run_is_refused_and_changes_nothing() {
 #[test]
 fn impossible_configs_are_refused_by_name() {
     let bad = |c: AsymA2cConfig| {
-        AsymA2c::new(c, 0, Box::new(|| CueRecall::new(2, 4)), PrivilegedFeatures).unwrap_err().to_string()
+        AsymA2c::new(c, 1_000_000, 0, Box::new(|| CueRecall::new(2, 4)), PrivilegedFeatures)
+            .unwrap_err()
+            .to_string()
     };
     assert!(bad(AsymA2cConfig { envs: 0, ..AsymA2cConfig::default() }).contains("asym_a2c.envs"));
     assert!(bad(AsymA2cConfig { lr: f32::NAN, ..AsymA2cConfig::default() }).contains("asym_a2c.lr"));

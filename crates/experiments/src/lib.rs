@@ -5,6 +5,7 @@
 //! application code, not a library for other crates, and therefore uses `anyhow` and does
 //! file IO, which the library crates below it never do.
 
+pub mod baselines;
 pub mod curve;
 pub mod experts;
 pub mod fig4;

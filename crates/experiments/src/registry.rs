@@ -165,7 +165,14 @@ impl<C: AgentConfig> Agent for Typed<C> {
 }
 
 /// Every agent the command line can train, by name.
-pub static AGENTS: [&dyn Agent; 2] = [&crate::experts::POMDP_EXPERT, &crate::experts::MDP_EXPERT];
+pub static AGENTS: [&dyn Agent; 6] = [
+    &crate::experts::POMDP_EXPERT,
+    &crate::experts::MDP_EXPERT,
+    &crate::baselines::DRQN,
+    &crate::baselines::ASYM_BELIEF,
+    &crate::baselines::ASYM_STATE,
+    &crate::baselines::ASYM_HISTORY_STATE,
+];
 
 /// The agent called `name`.
 pub fn find(name: &str) -> Result<&'static dyn Agent> {

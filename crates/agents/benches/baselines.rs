@@ -1,0 +1,131 @@
+//! The training iterations of the history baselines at the Finger domain's shapes (observation
+//! 2, 4 actions, 100-step episodes, 16-step windows, LSTM 256), on a synthetic environment of
+//! those shapes (this crate never names the domain):
+//! - `baselines/asym_a2c_iteration`: one rollout of 16 environments × 5 steps, the n-step
+//!   targets and one update, with an MLP critic on 4 privileged features (`asym-a2c-state`);
+//! - `baselines/asym_a2c_hs_iteration`: the same with the history-state LSTM critic;
+//! - `baselines/drqn_iteration`: one ε-greedy step of 16 environments and one update on 32
+//!   sampled windows (double-Q targets from the target network).
+//!
+//! Everything runs on one thread, like the trainers.
+
+use agents::asym_a2c::{AsymA2c, AsymA2cConfig, CriticKind};
+use agents::drqn::{Drqn, DrqnConfig};
+use agents::trainer::{PrivilegedFeatures, Trainer};
+use criterion::Criterion;
+use rl_core::{Env, EnvSpec, Observation, Privileged, Step, seed};
+use std::time::Duration;
+
+/// A walk on 41 cells with an angle-like second feature and a hidden target; 100-step
+/// episodes, success when action 3 is taken on the target. Shapes, not dynamics, matter here.
+#[derive(Clone, Debug)]
+struct Walk {
+    pos: i32,
+    target: i32,
+    t: usize,
+    done: bool,
+    rng: rand_pcg::Pcg64,
+}
+
+#[derive(Clone, Debug)]
+struct WalkObs([f32; 2]);
+
+impl Observation for WalkObs {
+    fn write_features(&self, out: &mut [f32]) {
+        out.copy_from_slice(&self.0);
+    }
+}
+
+#[derive(Debug, thiserror::Error)]
+#[error("bad step")]
+struct WalkError;
+
+impl Walk {
+    fn new() -> Self {
+        Self { pos: 0, target: 0, t: 0, done: true, rng: seed::rng_from_seed(0) }
+    }
+    fn obs(&self) -> WalkObs {
+        WalkObs([f32::from(u8::from((self.pos - self.target).abs() <= 1)) / 2.0, self.pos as f32 / 40.0])
+    }
+}
+
+impl Env for Walk {
+    type Obs = WalkObs;
+    type Error = WalkError;
+    fn spec(&self) -> EnvSpec {
+        EnvSpec { obs_dim: 2, n_actions: 4, max_steps: 100 }
+    }
+    fn reset(&mut self, s: Option<u64>) -> Result<WalkObs, WalkError> {
+        if let Some(s) = s {
+            self.rng = seed::rng_from_seed(s);
+        }
+        self.pos = seed::below(&mut self.rng, 41) as i32;
+        self.target = seed::below(&mut self.rng, 41) as i32;
+        self.t = 0;
+        self.done = false;
+        Ok(self.obs())
+    }
+    fn step(&mut self, a: usize) -> Result<Step<WalkObs>, WalkError> {
+        if self.done || a >= 4 {
+            return Err(WalkError);
+        }
+        self.pos = (self.pos + if a < 2 { -1 } else { 1 }).clamp(0, 40);
+        self.t += 1;
+        let terminated = a == 3 && self.pos == self.target;
+        let truncated = !terminated && self.t >= 100;
+        self.done = terminated || truncated;
+        Ok(Step { obs: self.obs(), reward: f32::from(u8::from(terminated)), terminated, truncated })
+    }
+}
+
+impl Privileged for Walk {
+    fn privileged_dim(&self) -> usize {
+        4
+    }
+    fn write_privileged(&self, out: &mut [f32]) {
+        out.copy_from_slice(&[self.obs().0[0], self.pos as f32 / 40.0, self.target as f32 / 40.0, 0.5]);
+    }
+}
+
+fn bench_asym(c: &mut Criterion) {
+    for (name, critic) in [
+        ("baselines/asym_a2c_iteration", CriticKind::Privileged),
+        ("baselines/asym_a2c_hs_iteration", CriticKind::HistoryPrivileged),
+    ] {
+        let config = AsymA2cConfig { critic, ..AsymA2cConfig::default() };
+        let steps = config.steps_per_update();
+        let mut t = AsymA2c::new(config, u64::MAX, 1, Box::new(Walk::new), PrivilegedFeatures).unwrap();
+        // Past the first steps of the episodes, so that windows are full (16 steps).
+        t.train_until(20 * steps, &mut |_| {}).unwrap();
+        c.bench_function(name, |b| {
+            b.iter(|| {
+                let target = t.env_steps() + steps;
+                t.train_until(target, &mut |_| {}).unwrap();
+            })
+        });
+    }
+}
+
+fn bench_drqn(c: &mut Criterion) {
+    let config = DrqnConfig { learning_starts: 2_000, ..DrqnConfig::default() };
+    let per_update = config.train_every;
+    let mut t = Drqn::new(config, 1, Box::new(Walk::new)).unwrap();
+    t.train_until(4_000, &mut |_| {}).unwrap();
+    c.bench_function("baselines/drqn_iteration", |b| {
+        b.iter(|| {
+            let target = t.env_steps() + per_update;
+            t.train_until(target, &mut |_| {}).unwrap();
+        })
+    });
+}
+
+fn main() {
+    let mut c = Criterion::default()
+        .warm_up_time(Duration::from_secs(1))
+        .measurement_time(Duration::from_secs(4))
+        .sample_size(20)
+        .configure_from_args();
+    bench_asym(&mut c);
+    bench_drqn(&mut c);
+    c.final_summary();
+}

@@ -1,0 +1,232 @@
+//! The reinforcement-learning baselines of Fig. 2 that act on observation-action histories:
+//! - `drqn`: DRQN on the Finger observations only ([`FingerEnv`]);
+//! - `asym-a2c-belief`: asymmetric A2C whose critic reads the exact belief ([`BeliefEnv`],
+//!   compact by default like the POMDP expert's input);
+//! - `asym-a2c-state`: the same with a critic on the true state ([`FingerEnv`]'s privileged
+//!   features);
+//! - `asym-a2c-history-state`: the unbiased history-state critic `V(h, s)` of Baisero & Amato
+//!   (2022), not in the paper.
+//!
+//! Each agent fixes what defines it (the critic, the environment); its config file may tune
+//! everything else. A config that names another critic is refused rather than silently
+//! changed.
+
+use std::path::Path;
+
+use agents::Trainer;
+use agents::asym_a2c::{AsymA2c, AsymA2cConfig, CriticKind};
+use agents::drqn::{Drqn, DrqnConfig};
+use agents::trainer::PrivilegedFeatures;
+use anyhow::{Result, ensure};
+use belief::BeliefEnv;
+use finger_sim::FingerEnv;
+use serde::{Deserialize, Serialize};
+
+use crate::experts::{BeliefInput, CompactBelief, FullBelief};
+use crate::registry::{AgentConfig, RunConfig, Typed};
+
+/// The config of `drqn`.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct DrqnAgentConfig {
+    /// Budget and evaluation schedule.
+    pub run: RunConfig,
+    /// DRQN's hyperparameters.
+    pub drqn: DrqnConfig,
+}
+
+impl AgentConfig for DrqnAgentConfig {
+    fn run(&self) -> &RunConfig {
+        &self.run
+    }
+    fn run_mut(&mut self) -> &mut RunConfig {
+        &mut self.run
+    }
+    fn validate(&self) -> Result<()> {
+        Ok(self.drqn.validate()?)
+    }
+    fn threads(&self) -> usize {
+        1
+    }
+}
+
+fn build_drqn(c: &DrqnAgentConfig, seed: u64, _expert: Option<&Path>) -> Result<Box<dyn Trainer>> {
+    Ok(Box::new(Drqn::new(c.drqn.clone(), seed, Box::new(FingerEnv::new))?))
+}
+
+/// `drqn`: DRQN on 16-step observation-action histories.
+pub static DRQN: Typed<DrqnAgentConfig> = Typed {
+    name: "drqn",
+    about: "DRQN on observation-action histories (double-Q, target network, episode replay)",
+    needs_expert: false,
+    build: build_drqn,
+};
+
+/// Refuses a config whose critic is not the agent's.
+fn check_critic(agent: &str, c: &AsymA2cConfig, want: CriticKind) -> Result<()> {
+    ensure!(
+        c.critic == want,
+        "{agent} has the critic {want:?}: asym_a2c.critic cannot be {:?} (pick the agent with that critic instead)",
+        c.critic
+    );
+    Ok(c.validate()?)
+}
+
+/// The config of `asym-a2c-belief`.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct AsymBeliefConfig {
+    /// Budget and evaluation schedule.
+    pub run: RunConfig,
+    /// Which form of the belief the critic reads (the same two as the POMDP expert's).
+    pub belief_input: BeliefInput,
+    /// The actor-critic's hyperparameters (`critic` must be `privileged`).
+    pub asym_a2c: AsymA2cConfig,
+}
+
+/// The config of `asym-a2c-state`.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct AsymStateConfig {
+    /// Budget and evaluation schedule.
+    pub run: RunConfig,
+    /// The actor-critic's hyperparameters (`critic` must be `privileged`).
+    pub asym_a2c: AsymA2cConfig,
+}
+
+/// The config of `asym-a2c-history-state`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct AsymHistoryStateConfig {
+    /// Budget and evaluation schedule.
+    pub run: RunConfig,
+    /// The actor-critic's hyperparameters (`critic` must be `history_privileged`).
+    pub asym_a2c: AsymA2cConfig,
+}
+
+impl Default for AsymHistoryStateConfig {
+    fn default() -> Self {
+        Self {
+            run: RunConfig::default(),
+            asym_a2c: AsymA2cConfig { critic: CriticKind::HistoryPrivileged, ..AsymA2cConfig::default() },
+        }
+    }
+}
+
+macro_rules! asym_agent_config {
+    ($ty:ty, $name:literal, $kind:expr) => {
+        impl AgentConfig for $ty {
+            fn run(&self) -> &RunConfig {
+                &self.run
+            }
+            fn run_mut(&mut self) -> &mut RunConfig {
+                &mut self.run
+            }
+            fn validate(&self) -> Result<()> {
+                check_critic($name, &self.asym_a2c, $kind)
+            }
+            fn threads(&self) -> usize {
+                1
+            }
+        }
+    };
+}
+
+asym_agent_config!(AsymBeliefConfig, "asym-a2c-belief", CriticKind::Privileged);
+asym_agent_config!(AsymStateConfig, "asym-a2c-state", CriticKind::Privileged);
+asym_agent_config!(AsymHistoryStateConfig, "asym-a2c-history-state", CriticKind::HistoryPrivileged);
+
+fn build_belief(c: &AsymBeliefConfig, seed: u64, _expert: Option<&Path>) -> Result<Box<dyn Trainer>> {
+    let make = Box::new(BeliefEnv::new);
+    Ok(match c.belief_input {
+        BeliefInput::Compact => {
+            Box::new(AsymA2c::new(c.asym_a2c.clone(), c.run.env_steps, seed, make, CompactBelief)?)
+        }
+        BeliefInput::Full => {
+            Box::new(AsymA2c::new(c.asym_a2c.clone(), c.run.env_steps, seed, make, FullBelief)?)
+        }
+    })
+}
+
+fn build_state(c: &AsymStateConfig, seed: u64, _expert: Option<&Path>) -> Result<Box<dyn Trainer>> {
+    Ok(Box::new(AsymA2c::new(
+        c.asym_a2c.clone(),
+        c.run.env_steps,
+        seed,
+        Box::new(FingerEnv::new),
+        PrivilegedFeatures,
+    )?))
+}
+
+fn build_history_state(
+    c: &AsymHistoryStateConfig,
+    seed: u64,
+    _expert: Option<&Path>,
+) -> Result<Box<dyn Trainer>> {
+    Ok(Box::new(AsymA2c::new(
+        c.asym_a2c.clone(),
+        c.run.env_steps,
+        seed,
+        Box::new(FingerEnv::new),
+        PrivilegedFeatures,
+    )?))
+}
+
+/// `asym-a2c-belief`: history actor, exact-belief critic.
+pub static ASYM_BELIEF: Typed<AsymBeliefConfig> = Typed {
+    name: "asym-a2c-belief",
+    about: "asymmetric A2C: LSTM actor on histories, MLP critic on the exact belief",
+    needs_expert: false,
+    build: build_belief,
+};
+
+/// `asym-a2c-state`: history actor, true-state critic.
+pub static ASYM_STATE: Typed<AsymStateConfig> = Typed {
+    name: "asym-a2c-state",
+    about: "asymmetric A2C: LSTM actor on histories, MLP critic on the true state",
+    needs_expert: false,
+    build: build_state,
+};
+
+/// `asym-a2c-history-state`: history actor, history-state critic.
+pub static ASYM_HISTORY_STATE: Typed<AsymHistoryStateConfig> = Typed {
+    name: "asym-a2c-history-state",
+    about: "asymmetric A2C: LSTM actor on histories, LSTM critic on the history and the true state (Baisero & Amato 2022)",
+    needs_expert: false,
+    build: build_history_state,
+};
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::registry;
+
+    #[test]
+    fn the_four_agents_are_registered_and_build() {
+        for name in ["drqn", "asym-a2c-belief", "asym-a2c-state", "asym-a2c-history-state"] {
+            let agent = registry::find(name).unwrap();
+            let resolved = agent.resolve(None, "defaults", Some(1000)).unwrap();
+            assert_eq!(resolved.threads, 1);
+            let mut t = agent.build(&resolved.json, 3, None).unwrap();
+            let e = t.evaluate(2, 1, true).unwrap();
+            assert_eq!(e.episodes, 2);
+        }
+    }
+
+    #[test]
+    fn an_agent_refuses_another_critic_by_name() {
+        let agent = registry::find("asym-a2c-state").unwrap();
+        let err = agent
+            .resolve(Some(r#"{"asym_a2c": {"critic": "history_privileged"}}"#), "test.json", None)
+            .unwrap_err();
+        assert!(format!("{err:#}").contains("asym_a2c.critic"), "{err:#}");
+        let agent = registry::find("asym-a2c-history-state").unwrap();
+        let r = agent.resolve(None, "defaults", None).unwrap();
+        assert_eq!(r.json["asym_a2c"]["critic"], "history_privileged");
+        let err = registry::find("drqn")
+            .unwrap()
+            .resolve(Some(r#"{"drqn": {"gamma": 2}}"#), "t.json", None)
+            .unwrap_err();
+        assert!(format!("{err:#}").contains("drqn.gamma"), "{err:#}");
+    }
+}
