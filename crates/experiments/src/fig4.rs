@@ -118,7 +118,7 @@ struct Record {
 pub fn run(args: &Fig4Args) -> Result<()> {
     let mut expert = LoadedExpert::load(&args.expert)?;
     ensure!(
-        matches!(expert.input, ExpertInput::CompactBelief | ExpertInput::FullBelief),
+        matches!(expert.input, ExpertInput::Belief(_)),
         "{} is a {} run: Fig. 4 needs the POMDP expert",
         args.expert.display(),
         expert.agent
@@ -184,7 +184,8 @@ pub fn run(args: &Fig4Args) -> Result<()> {
         .collect();
     std::fs::create_dir_all(&args.out)?;
     let title = format!(
-        "POMDP expert's belief along one episode (start at cart {start_cart}, bumps at {} and {}; {} steps)",
+        "POMDP expert (greedy), evaluation episode {} of seed {seed}: cart starts at {start_cart}, bumps at x_l = {}, x_r = {}; pushed x_r after {} steps",
+        ep.index,
         ep.bumps.0,
         ep.bumps.1,
         ep.moments.len() - 1
