@@ -30,6 +30,7 @@ use rand_pcg::Pcg64;
 use rl_core::{Observation, Privileged, seed};
 use serde::{Deserialize, Serialize};
 
+use crate::a3c::A3cConfig;
 use crate::checkpoint::Checkpoint;
 use crate::episodes::EpisodeEnvs;
 use crate::error::{AgentsError, Result, invalid};
@@ -88,6 +89,9 @@ pub struct AsymA2cConfig {
     pub rmsprop_eps: f32,
     /// Entropy bonus. Source: ikostrikov (0.01).
     pub entropy_coef: f32,
+    /// Anneal the entropy bonus linearly to 0 over the run's step budget (false: ikostrikov
+    /// and Mnih et al. keep it constant; the experts' recipe anneals it).
+    pub entropy_anneal: bool,
     /// Value-loss coefficient. Source: ikostrikov (0.5).
     pub value_coef: f32,
     /// Gradient-norm clip over actor and critic together. Source: ikostrikov (0.5).
@@ -118,6 +122,7 @@ impl Default for AsymA2cConfig {
             rmsprop_alpha: 0.99,
             rmsprop_eps: 1e-5,
             entropy_coef: 0.01,
+            entropy_anneal: false,
             value_coef: 0.5,
             max_grad_norm: 0.5,
             lstm_hidden: 256,
@@ -193,7 +198,7 @@ pub const PREFIX: &str = "asym_a2c";
 
 /// The metric names of [`AsymA2c`], in [`Trainer::take_metrics`] order (A3C's, so that the
 /// curves overlay).
-pub const METRICS: [&str; 9] = [
+pub const METRICS: [&str; 10] = [
     "losses/policy",
     "losses/value",
     "losses/entropy",
@@ -203,6 +208,7 @@ pub const METRICS: [&str; 9] = [
     "charts/train_episodes",
     "charts/updates",
     "charts/learning_rate",
+    "charts/entropy_coef",
 ];
 
 // ---------------------------------------------------------------------------------------
@@ -294,6 +300,8 @@ pub struct AsymA2c<E: Privileged, X: Features<E>> {
     env_steps: u64,
     updates: u64,
     sums: Sums,
+    /// The entropy coefficient of the last update (for the metrics).
+    entropy_coef_now: f32,
     // Rollout storage, time-major [T, B].
     actions: Vec<usize>,
     rewards: Vec<f32>,
@@ -397,6 +405,7 @@ where
         let env_base = seed::derive(root, &[seed::streams::ENV, 0]);
         let envs = EpisodeEnvs::new(b, env_base, &*make_env)?;
         let n = b * config.rollout_len;
+        let entropy0 = config.entropy_coef;
         let mut t = Self {
             actor_reader: HistoryReader::new(config.history, b, width, config.lstm_hidden),
             histories: (0..b).map(|_| History::new(obs_dim, n_actions, spec.max_steps + 1)).collect(),
@@ -418,6 +427,7 @@ where
             env_steps: 0,
             updates: 0,
             sums: Sums::default(),
+            entropy_coef_now: entropy0,
             actions: vec![0; n],
             rewards: vec![0.0; n],
             terminated: vec![false; n],
@@ -617,6 +627,10 @@ where
     fn update(&mut self) -> Result<()> {
         let n = self.actions.len();
         let c = &self.config;
+        // A3C's linear schedules: the fraction left after the steps this update brings the
+        // run to.
+        let left = A3cConfig::schedule_left(self.env_steps, self.budget);
+        let entropy_coef = if c.entropy_anneal { c.entropy_coef * left } else { c.entropy_coef };
         // Critic forward, kept for its backward.
         let values: &[f32] = match &mut self.critic {
             Critic::Mlp { net, x, .. } => {
@@ -661,12 +675,10 @@ where
         };
         let (norm, coef) = clip_coefficient(&[self.actor.grads(), critic_grads], c.max_grad_norm);
         if c.lr_anneal {
-            // The rate of the update that brings the run to `env_steps` (A3C's schedule).
-            let left = 1.0 - (self.env_steps.min(self.budget) as f64 / self.budget.max(1) as f64);
-            let lr = (f64::from(c.lr) * left) as f32;
-            self.actor_opt.set_learning_rate(lr);
-            self.critic_opt.set_learning_rate(lr);
+            self.actor_opt.set_learning_rate(c.lr * left);
+            self.critic_opt.set_learning_rate(c.lr * left);
         }
+        self.entropy_coef_now = entropy_coef;
         let (params, grads) = self.actor.params_and_grads();
         self.actor_opt.step_scaled(params, grads, coef);
         match &mut self.critic {
@@ -782,6 +794,7 @@ where
             s.episodes as f64,
             s.updates as f64,
             f64::from(self.actor_opt.learning_rate()),
+            f64::from(self.entropy_coef_now),
         ]
     }
 

@@ -22,7 +22,7 @@ use belief::BeliefEnv;
 use finger_sim::FingerEnv;
 use serde::{Deserialize, Serialize};
 
-use crate::experts::{BeliefInput, CompactBelief, FullBelief};
+use crate::experts::{BeliefFeatures, BeliefInput, BeliefScale, ObsEncoding};
 use crate::registry::{AgentConfig, RunConfig, Typed};
 
 /// The config of `drqn`.
@@ -72,16 +72,37 @@ fn check_critic(agent: &str, c: &AsymA2cConfig, want: CriticKind) -> Result<()> 
     Ok(c.validate()?)
 }
 
-/// The config of `asym-a2c-belief`.
+/// The config of `asym-a2c-belief`. The critic's input has the POMDP expert's options
+/// ([`BeliefFeatures`]); the defaults are the authors' (the belief's probabilities after
+/// `θ/2, x_c/40`), and `configs/full/asym-a2c-belief.json` gives the critic exactly the input of
+/// the validated POMDP expert.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct AsymBeliefConfig {
     /// Budget and evaluation schedule.
     pub run: RunConfig,
-    /// Which form of the belief the critic reads (the same two as the POMDP expert's).
+    /// Which form of the belief the critic reads.
     pub belief_input: BeliefInput,
+    /// How the belief's values are scaled.
+    pub belief_scale: BeliefScale,
+    /// How the observed `(θ, x_c)` is encoded in the critic's input.
+    pub obs_encoding: ObsEncoding,
+    /// Append the belief's marginals of each bump's offset from the cart.
+    pub cart_offsets: bool,
     /// The actor-critic's hyperparameters (`critic` must be `privileged`).
     pub asym_a2c: AsymA2cConfig,
+}
+
+impl AsymBeliefConfig {
+    /// The critic's input features.
+    pub fn features(&self) -> BeliefFeatures {
+        BeliefFeatures {
+            input: self.belief_input,
+            scale: self.belief_scale,
+            obs: self.obs_encoding,
+            cart_offsets: self.cart_offsets,
+        }
+    }
 }
 
 /// The config of `asym-a2c-state`.
@@ -138,14 +159,7 @@ asym_agent_config!(AsymHistoryStateConfig, "asym-a2c-history-state", CriticKind:
 
 fn build_belief(c: &AsymBeliefConfig, seed: u64, _expert: Option<&Path>) -> Result<Box<dyn Trainer>> {
     let make = Box::new(BeliefEnv::new);
-    Ok(match c.belief_input {
-        BeliefInput::Compact => {
-            Box::new(AsymA2c::new(c.asym_a2c.clone(), c.run.env_steps, seed, make, CompactBelief)?)
-        }
-        BeliefInput::Full => {
-            Box::new(AsymA2c::new(c.asym_a2c.clone(), c.run.env_steps, seed, make, FullBelief)?)
-        }
-    })
+    Ok(Box::new(AsymA2c::new(c.asym_a2c.clone(), c.run.env_steps, seed, make, c.features())?))
 }
 
 fn build_state(c: &AsymStateConfig, seed: u64, _expert: Option<&Path>) -> Result<Box<dyn Trainer>> {
@@ -198,7 +212,6 @@ pub static ASYM_HISTORY_STATE: Typed<AsymHistoryStateConfig> = Typed {
 
 #[cfg(test)]
 mod tests {
-    use super::*;
     use crate::registry;
 
     #[test]
