@@ -187,11 +187,15 @@ impl<C: AgentConfig> Agent for Typed<C> {
 }
 
 /// Every agent the command line can train, by name.
-pub static AGENTS: [&dyn Agent; 4] = [
+pub static AGENTS: [&dyn Agent; 8] = [
     &crate::experts::POMDP_EXPERT,
     &crate::experts::MDP_EXPERT,
     &crate::dagger::DAGGER_POMDP,
     &crate::dagger::DAGGER_MDP,
+    &crate::baselines::DRQN,
+    &crate::baselines::ASYM_BELIEF,
+    &crate::baselines::ASYM_STATE,
+    &crate::baselines::ASYM_HISTORY_STATE,
 ];
 
 /// The agent called `name`.
