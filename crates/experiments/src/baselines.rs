@@ -227,6 +227,16 @@ mod tests {
     }
 
     #[test]
+    fn a_partial_section_keeps_the_agents_own_defaults() {
+        let agent = registry::find("asym-a2c-history-state").unwrap();
+        let r = agent.resolve(Some(r#"{"asym_a2c": {"lr": 0.001}}"#), "test.json", None).unwrap();
+        assert_eq!(r.json["asym_a2c"]["critic"], "history_privileged");
+        assert_eq!(r.json["asym_a2c"]["lr"].as_f64().map(|v| v as f32), Some(0.001));
+        let err = agent.resolve(Some(r#"{"asym_a2c": {"lr_typo": 1}}"#), "test.json", None).unwrap_err();
+        assert!(format!("{err:#}").contains("lr_typo"), "{err:#}");
+    }
+
+    #[test]
     fn an_agent_refuses_another_critic_by_name() {
         let agent = registry::find("asym-a2c-state").unwrap();
         let err = agent

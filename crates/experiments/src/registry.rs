@@ -141,8 +141,34 @@ impl<C: AgentConfig> Typed<C> {
     fn parse(&self, text: Option<&str>, origin: &str) -> Result<C> {
         match text {
             None => Ok(C::default()),
-            Some(t) => serde_json::from_str(t).with_context(|| format!("config {origin} for {}", self.name)),
+            Some(t) => {
+                let what = || format!("config {origin} for {}", self.name);
+                // The file is read over the defaults field by field, nested objects included, so
+                // that `{"asym_a2c": {"lr": 1e-3}}` keeps the agent's own default for every other
+                // field of `asym_a2c` (the agent's defaults can differ from the section type's).
+                let user: serde_json::Value = serde_json::from_str(t).with_context(what)?;
+                let mut merged = serde_json::to_value(C::default()).with_context(what)?;
+                merge_over(&mut merged, user);
+                serde_json::from_value(merged).with_context(what)
+            }
         }
+    }
+}
+
+/// Writes `top` over `base`: objects are merged key by key, anything else replaces.
+fn merge_over(base: &mut serde_json::Value, top: serde_json::Value) {
+    match (base, top) {
+        (serde_json::Value::Object(b), serde_json::Value::Object(t)) => {
+            for (k, v) in t {
+                match b.get_mut(&k) {
+                    Some(slot) => merge_over(slot, v),
+                    None => {
+                        b.insert(k, v);
+                    }
+                }
+            }
+        }
+        (b, t) => *b = t,
     }
 }
 
