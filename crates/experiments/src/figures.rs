@@ -67,24 +67,46 @@ pub struct Reference {
     pub level: f64,
 }
 
-/// Mean and 95% bootstrap band of an agent's runs on a grid of env steps. The grid stops at
-/// the shortest run, so every point averages all seeds.
+/// The left end of Fig. 2's logarithmic step axis: the untrained point (step 0) of every curve
+/// is drawn here.
+pub const X_MIN: f64 = 1e3;
+
+/// Mean and 95% bootstrap band of an agent's runs on a logarithmic grid of env steps from
+/// [`X_MIN`] (or the latest first point) to the shortest run's end, so every point averages
+/// all seeds. Each run is interpolated linearly between its evaluations.
 pub fn mean_band(runs: &[Vec<(f64, f64)>], n_points: usize) -> Vec<(f64, f64, f64, f64)> {
     let end = runs.iter().filter_map(|r| r.last().map(|p| p.0)).fold(f64::INFINITY, f64::min);
     let start = runs.iter().filter_map(|r| r.first().map(|p| p.0)).fold(f64::NEG_INFINITY, f64::max);
     if !end.is_finite() || !start.is_finite() || end < start {
         return Vec::new();
     }
+    let lo = start.max(X_MIN).min(end);
     (0..n_points)
         .map(|i| {
-            let x =
-                if n_points == 1 { end } else { start + (end - start) * i as f64 / (n_points - 1) as f64 };
-            let ys: Vec<f64> = runs.iter().filter_map(|r| stats::value_at(r, x)).collect();
+            let x = if n_points == 1 || end <= lo {
+                end
+            } else {
+                lo * (end / lo).powf(i as f64 / (n_points - 1) as f64)
+            };
+            let ys: Vec<f64> = runs.iter().filter_map(|r| stats::interp_at(r, x)).collect();
             let m = stats::mean(&ys);
             let (lo, hi) = stats::bootstrap_mean_ci(&ys, 0.05, 1000, i as u64);
             (x, m, lo, hi)
         })
         .collect()
+}
+
+/// `12000` → `12k`, `3500000` → `3.5M`: the tick labels of the step axis.
+fn steps_label(v: f64) -> String {
+    let (x, unit) = if v >= 1e6 {
+        (v / 1e6, "M")
+    } else if v >= 1e3 {
+        (v / 1e3, "k")
+    } else {
+        (v, "")
+    };
+    let digits = if (x - x.round()).abs() < 1e-9 { 0 } else { 1 };
+    format!("{x:.digits$}{unit}")
 }
 
 fn draw_fig2<DB: DrawingBackend>(
@@ -98,18 +120,21 @@ fn draw_fig2<DB: DrawingBackend>(
         .iter()
         .flat_map(|a| a.runs.iter().filter_map(|r| r.last().map(|p| p.0)))
         .fold(1.0f64, f64::max);
-    let (x_scale, x_unit) = if x_max >= 2e6 { (1e6, "millions") } else { (1e3, "thousands") };
+    let x_max = x_max.max(2.0 * X_MIN);
+    // Logarithmic steps: the experts train for millions of steps, the imitation agents for
+    // a hundred thousand, and both must be readable on one axis.
     let mut chart = ChartBuilder::on(&root)
         .caption(title, ("sans-serif", 30))
         .margin(20)
         .x_label_area_size(60)
         .y_label_area_size(70)
-        .build_cartesian_2d(0.0..x_max / x_scale, 0.0..1.02)
+        .build_cartesian_2d((X_MIN..x_max).log_scale(), 0.0..1.02)
         .map_err(err)?;
     chart
         .configure_mesh()
-        .x_desc(format!("environment steps ({x_unit})"))
+        .x_desc("environment steps (log scale)")
         .y_desc("success rate")
+        .x_label_formatter(&|v| steps_label(*v))
         .label_style(("sans-serif", 20))
         .axis_desc_style(("sans-serif", 24))
         .light_line_style(RGBColor(245, 245, 245))
@@ -122,13 +147,13 @@ fn draw_fig2<DB: DrawingBackend>(
         let c = PALETTE[r.color % PALETTE.len()];
         chart
             .draw_series(DashedLineSeries::new(
-                [(0.0, r.level), (x_max / x_scale, r.level)],
+                [(X_MIN, r.level), (x_max, r.level)],
                 10,
                 6,
                 c.stroke_width(2),
             ))
             .map_err(err)?
-            .label(format!("{} (final, {:.1}%)", r.label, 100.0 * r.level))
+            .label(format!("{}: final level {:.1}% (dashed)", r.label, 100.0 * r.level))
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 12, y)], c.stroke_width(2)));
     }
     for a in agents {
@@ -137,19 +162,19 @@ fn draw_fig2<DB: DrawingBackend>(
         if band.is_empty() {
             continue;
         }
-        let mut poly: Vec<(f64, f64)> = band.iter().map(|p| (p.0 / x_scale, p.3)).collect();
-        poly.extend(band.iter().rev().map(|p| (p.0 / x_scale, p.2)));
+        let mut poly: Vec<(f64, f64)> = band.iter().map(|p| (p.0, p.3)).collect();
+        poly.extend(band.iter().rev().map(|p| (p.0, p.2)));
         chart.draw_series(std::iter::once(Polygon::new(poly, c.mix(0.18).filled()))).map_err(err)?;
         let n = a.runs.len();
         chart
-            .draw_series(LineSeries::new(band.iter().map(|p| (p.0 / x_scale, p.1)), c.stroke_width(3)))
+            .draw_series(LineSeries::new(band.iter().map(|p| (p.0, p.1)), c.stroke_width(3)))
             .map_err(err)?
             .label(format!("{} ({n} seed{})", a.label, if n == 1 { "" } else { "s" }))
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 12, y)], c.stroke_width(3)));
     }
     chart
         .configure_series_labels()
-        .position(SeriesLabelPosition::LowerRight)
+        .position(SeriesLabelPosition::MiddleLeft)
         .background_style(WHITE.mix(0.9))
         .border_style(BLACK)
         .label_font(("sans-serif", 20))
@@ -363,10 +388,21 @@ mod tests {
     }
 
     #[test]
+    fn step_labels_are_short() {
+        assert_eq!(steps_label(1e3), "1k");
+        assert_eq!(steps_label(1.5e4), "15k");
+        assert_eq!(steps_label(8e6), "8M");
+        assert_eq!(steps_label(2.5e6), "2.5M");
+    }
+
+    #[test]
     fn the_band_covers_the_mean_and_stops_at_the_shortest_run() {
         let runs = vec![vec![(0.0, 0.0), (10.0, 1.0)], vec![(0.0, 0.2), (5.0, 0.6)]];
         let band = mean_band(&runs, 6);
         assert_eq!(band.last().unwrap().0, 5.0);
+        let runs = vec![vec![(0.0, 0.0), (1e5, 1.0)], vec![(0.0, 0.2), (5e4, 0.6)]];
+        let band = mean_band(&runs, 3);
+        assert_eq!(band.iter().map(|p| p.0.round()).collect::<Vec<_>>(), vec![X_MIN, 7071.0, 5e4]);
         for (_, m, lo, hi) in band {
             assert!(lo <= m && m <= hi);
         }

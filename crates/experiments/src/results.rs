@@ -179,9 +179,9 @@ pub fn markdown(results: &Results, preamble: &str) -> String {
     let _ = writeln!(s, "# Results\n\n{preamble}\n");
     let _ = writeln!(
         s,
-        "| agent | final success (mean ± std) | per seed | % of POMDP expert | mean length | env steps | wall time per run | paper |"
+        "| agent | final success (mean ± std) | per seed | % of POMDP expert | mean length | env steps | wall time per run | eval episodes | paper |"
     );
-    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|");
+    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|");
     for a in &results.agents {
         let per_seed = a
             .final_success
@@ -193,7 +193,7 @@ pub fn markdown(results: &Results, preamble: &str) -> String {
         let pct = a.pct_of_pomdp_expert.map_or("–".to_string(), |p| format!("{p:.1}%"));
         let _ = writeln!(
             s,
-            "| `{}` | {:.1}% ± {:.1} | {} | {} | {:.1} | {:.0} | {:.0} s | {} |",
+            "| `{}` | {:.1}% ± {:.1} | {} | {} | {:.1} | {:.0} | {:.0} s | {} {} | {} |",
             a.agent,
             100.0 * a.final_success.mean,
             100.0 * a.final_success.std,
@@ -202,19 +202,16 @@ pub fn markdown(results: &Results, preamble: &str) -> String {
             a.final_mean_length.mean,
             a.env_steps.mean,
             a.wall_s.mean,
+            a.eval_episodes,
+            if a.eval_greedy { "greedy" } else { "sampled" },
             a.paper_claim
         );
     }
-    if let Some(a) = results.agents.first() {
-        let _ = writeln!(
-            s,
-            "\nFinal success is over {} evaluation episodes per seed ({} actions), with seeds {:?} for `{}`.",
-            a.eval_episodes,
-            if a.eval_greedy { "greedy" } else { "sampled" },
-            a.seeds,
-            a.agent
-        );
-    }
+    let _ = writeln!(
+        s,
+        "\nFinal success is the last evaluation of each run: that many episodes per seed, from start states drawn with the run's seed (greedy: the most likely action; sampled: drawn from the policy). Seeds: {}.",
+        results.agents.iter().map(|a| format!("`{}` {:?}", a.agent, a.seeds)).collect::<Vec<_>>().join(", ")
+    );
     if !results.incomplete.is_empty() {
         let _ = writeln!(s, "\nIncomplete runs (not in the table): {}.", results.incomplete.join(", "));
     }

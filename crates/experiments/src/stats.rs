@@ -36,16 +36,36 @@ pub fn bootstrap_mean_ci(xs: &[f64], alpha: f64, n_resamples: usize, seed: u64) 
     (at(alpha / 2.0), at(1.0 - alpha / 2.0))
 }
 
-/// The value of a step-wise curve `(x, y)` (sorted by x) at `x`: the last point at or before
-/// `x`, or `None` before the first point.
-pub fn value_at(points: &[(f64, f64)], x: f64) -> Option<f64> {
+/// The value of a curve `(x, y)` (sorted by x) at `x`, linear between its points; `None`
+/// outside `[first x, last x]` (a curve is not extrapolated).
+pub fn interp_at(points: &[(f64, f64)], x: f64) -> Option<f64> {
+    let (first, last) = (points.first()?, points.last()?);
+    if x < first.0 || x > last.0 {
+        return None;
+    }
     let idx = points.partition_point(|p| p.0 <= x);
-    idx.checked_sub(1).map(|i| points[i].1)
+    if idx == points.len() {
+        return Some(last.1);
+    }
+    let (a, b) = (points[idx - 1], points[idx]);
+    let t = if b.0 > a.0 { (x - a.0) / (b.0 - a.0) } else { 1.0 };
+    Some(a.1 + t * (b.1 - a.1))
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn interpolation_is_linear_inside_and_none_outside() {
+        let c = [(0.0, 0.0), (10.0, 1.0), (20.0, 1.0)];
+        assert_eq!(interp_at(&c, 5.0), Some(0.5));
+        assert_eq!(interp_at(&c, 10.0), Some(1.0));
+        assert_eq!(interp_at(&c, 20.0), Some(1.0));
+        assert_eq!(interp_at(&c, 20.5), None);
+        assert_eq!(interp_at(&c, -1.0), None);
+        assert_eq!(interp_at(&[], 0.0), None);
+    }
 
     #[test]
     fn summary_statistics() {
@@ -54,9 +74,5 @@ mod tests {
         let (lo, hi) = bootstrap_mean_ci(&[0.9, 0.95, 1.0, 0.97, 0.93], 0.05, 2000, 1);
         assert!(lo < 0.95 && hi > 0.95 && lo >= 0.9 && hi <= 1.0, "{lo} {hi}");
         assert_eq!(bootstrap_mean_ci(&[0.5], 0.05, 100, 1), (0.5, 0.5));
-        let pts = [(0.0, 0.1), (10.0, 0.5), (20.0, 0.9)];
-        assert_eq!(value_at(&pts, 15.0), Some(0.5));
-        assert_eq!(value_at(&pts, 20.0), Some(0.9));
-        assert_eq!(value_at(&pts, -1.0), None);
     }
 }
