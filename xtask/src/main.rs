@@ -5,6 +5,7 @@
 
 mod bench;
 mod bench_gate;
+mod check;
 mod golden;
 mod reproduce;
 #[cfg(test)]
@@ -32,6 +33,10 @@ enum Command {
     ReproduceFigures(reproduce::ReproduceArgs),
     /// Gather the runs of several `reproduce-figures --shard` outputs and build the figures.
     MergeResults(reproduce::MergeArgs),
+    /// Check that the files of a `reproduce-figures` output are well-formed.
+    CheckResults(check::CheckResultsArgs),
+    /// Check that a sweep over two shards, merged, equals the sweep run at once (tiny configs).
+    CheckShards(check::CheckShardsArgs),
     /// Replay a golden file of the authors' emulator and report the first mismatch.
     Golden(golden::GoldenArgs),
 }
@@ -43,6 +48,8 @@ fn main() -> Result<()> {
         Command::BenchGate(args) => bench_gate::run(&args),
         Command::ReproduceFigures(args) => reproduce::run(&args),
         Command::MergeResults(args) => reproduce::merge(&args),
+        Command::CheckResults(args) => check::check_results(&args),
+        Command::CheckShards(args) => check::check_shards(&args),
         Command::Golden(args) => golden::run(&args),
     }
 }

@@ -55,35 +55,56 @@ impl std::str::FromStr for Shard {
 pub struct ReproduceArgs {
     /// Small budgets (the CI smoke test): every file is written, the numbers mean little.
     #[arg(long)]
-    quick: bool,
-    /// Seeds per agent (default: 5, or 2 with --quick).
+    pub(crate) quick: bool,
+    /// Seeds per agent (default: 3, the minimum for every claim, or 2 with --quick).
     #[arg(long)]
-    seeds: Option<u64>,
+    pub(crate) seeds: Option<u64>,
     /// Threads to keep busy (default: the machine's cores).
     #[arg(long)]
-    jobs: Option<usize>,
+    pub(crate) jobs: Option<usize>,
     /// Output directory (default: results/full or results/quick).
     #[arg(long)]
-    out: Option<PathBuf>,
+    pub(crate) out: Option<PathBuf>,
     /// Run only one slice of the run list: `I/N` (1-based).
     #[arg(long)]
-    shard: Option<Shard>,
+    pub(crate) shard: Option<Shard>,
     /// Only these agents (comma-separated; their experts are added when needed).
     #[arg(long, value_delimiter = ',')]
-    agents: Vec<String>,
+    pub(crate) agents: Vec<String>,
     /// Do not build the figures at the end (a shard that will be merged).
     #[arg(long)]
-    no_figures: bool,
+    pub(crate) no_figures: bool,
+    /// The directory of `<agent>.json` configs (default: crates/experiments/configs/full, or
+    /// .../quick with --quick).
+    #[arg(long)]
+    pub(crate) configs: Option<PathBuf>,
 }
 
 #[derive(clap::Args, Debug)]
 pub struct MergeArgs {
     /// The output directories of the shards.
     #[arg(required = true)]
-    dirs: Vec<PathBuf>,
+    pub(crate) dirs: Vec<PathBuf>,
     /// Where to gather the runs and write the figures.
     #[arg(long)]
-    out: PathBuf,
+    pub(crate) out: PathBuf,
+}
+
+impl ReproduceArgs {
+    /// The arguments of a sweep of `seeds` seeds with the configs in `configs`, into `out`,
+    /// two jobs at a time (what `check-shards` runs).
+    pub(crate) fn for_check(out: PathBuf, configs: PathBuf, seeds: u64) -> Self {
+        Self {
+            quick: false,
+            seeds: Some(seeds),
+            jobs: Some(2),
+            out: Some(out),
+            shard: None,
+            agents: Vec::new(),
+            no_figures: false,
+            configs: Some(configs),
+        }
+    }
 }
 
 /// One training run of the list.
@@ -125,7 +146,7 @@ fn threads_of(exe: &Path, spec: &RunSpec) -> Result<usize> {
 
 fn plan(args: &ReproduceArgs, out: &Path, exe: &Path) -> Result<Vec<RunSpec>> {
     let mode = if args.quick { "quick" } else { "full" };
-    let n_seeds = args.seeds.unwrap_or(if args.quick { 2 } else { 5 });
+    let n_seeds = args.seeds.unwrap_or(if args.quick { 2 } else { 3 });
     let mut wanted: Vec<&str> = if args.agents.is_empty() {
         AGENTS.iter().map(|a| a.0).collect()
     } else {
@@ -147,7 +168,10 @@ fn plan(args: &ReproduceArgs, out: &Path, exe: &Path) -> Result<Vec<RunSpec>> {
             wanted.push(n);
         }
     }
-    let configs = root().join("crates").join("experiments").join("configs").join(mode);
+    let configs = args
+        .configs
+        .clone()
+        .unwrap_or_else(|| root().join("crates").join("experiments").join("configs").join(mode));
     let mut specs = Vec::new();
     for seed in 0..n_seeds {
         if let Some(sh) = args.shard
@@ -190,7 +214,7 @@ fn progress_of(dir: &Path) -> Option<(u64, u64)> {
     Some((it.next()??, it.next()??))
 }
 
-fn spawn(exe: &Path, spec: &RunSpec) -> Result<Child> {
+fn spawn(exe: &Path, spec: &RunSpec, commit: &str) -> Result<Child> {
     std::fs::create_dir_all(&spec.dir)?;
     let log = std::fs::File::create(spec.dir.with_extension("log"))?;
     let mut cmd = Command::new(exe);
@@ -201,15 +225,42 @@ fn spawn(exe: &Path, spec: &RunSpec) -> Result<Child> {
         .stdin(Stdio::null())
         .stdout(log.try_clone()?)
         .stderr(log)
-        .env("FINGER_NO_PROGRESS", "1");
+        .env("FINGER_NO_PROGRESS", "1")
+        .env("FINGER_COMMIT", commit);
     if let Some(n) = &spec.needs {
         cmd.arg("--expert").arg(n);
     }
     cmd.spawn().with_context(|| format!("starting {}", spec.dir.display()))
 }
 
+/// Resolves the commit once for the whole invocation and hands it to every run through
+/// `FINGER_COMMIT`, so that editing the checkout while a long sweep runs cannot give its runs
+/// different (or `-dirty`) commits. An already set `FINGER_COMMIT` is kept.
+fn pin_commit() -> String {
+    if let Ok(c) = std::env::var("FINGER_COMMIT") {
+        return c;
+    }
+    let git = |args: &[&str]| {
+        Command::new("git")
+            .current_dir(root())
+            .args(args)
+            .output()
+            .ok()
+            .filter(|o| o.status.success())
+            .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string())
+    };
+    match git(&["rev-parse", "HEAD"]) {
+        Some(sha) => {
+            let dirty =
+                git(&["status", "--porcelain", "--untracked-files=no"]).is_some_and(|s| !s.is_empty());
+            if dirty { format!("{sha}-dirty") } else { sha }
+        }
+        None => "unknown".to_string(),
+    }
+}
+
 /// Runs the list: dependencies first, at most `jobs` threads busy, progress shown.
-fn execute(exe: &Path, specs: &[RunSpec], jobs: usize) -> Result<()> {
+fn execute(exe: &Path, specs: &[RunSpec], jobs: usize, commit: &str) -> Result<()> {
     let multi = MultiProgress::new();
     let style = ProgressStyle::with_template("{prefix:>32} [{bar:30}] {percent:>3}% {msg} eta {eta}")
         .unwrap_or_else(|_| ProgressStyle::default_bar())
@@ -272,7 +323,7 @@ fn execute(exe: &Path, specs: &[RunSpec], jobs: usize) -> Result<()> {
             // A run wider than the whole budget still runs, alone.
             let fits = spec.threads <= free || (running.is_empty() && free == jobs);
             if dep_ready && fits {
-                let child = spawn(exe, spec)?;
+                let child = spawn(exe, spec, commit)?;
                 let bar = multi.insert_before(&total, ProgressBar::new(1));
                 bar.set_style(style.clone());
                 bar.set_prefix(format!("{}__seed{}", spec.agent, spec.seed));
@@ -346,15 +397,16 @@ pub fn run(args: &ReproduceArgs) -> Result<()> {
         .unwrap_or_else(|| root().join("results").join(if args.quick { "quick" } else { "full" }));
     std::fs::create_dir_all(out.join("runs"))?;
     let exe = build_experiments()?;
+    let commit = pin_commit();
     let specs = plan(args, &out, &exe)?;
     let jobs = args.jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(2, |n| n.get()));
     println!("{} runs, {jobs} threads, into {}", specs.len(), out.display());
-    execute(&exe, &specs, jobs)?;
+    execute(&exe, &specs, jobs, &commit)?;
     if !args.no_figures {
         let preamble = format!(
             "Built by `cargo xtask reproduce-figures{}` ({} seeds, {jobs} threads); this invocation took {:.0} s of wall time (runs already complete were reused).",
             if args.quick { " --quick" } else { "" },
-            args.seeds.unwrap_or(if args.quick { 2 } else { 5 }),
+            args.seeds.unwrap_or(if args.quick { 2 } else { 3 }),
             started.elapsed().as_secs_f64()
         );
         build_figures(&exe, &out, &preamble)?;

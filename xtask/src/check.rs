@@ -1,0 +1,321 @@
+//! `cargo xtask check-results` and `cargo xtask check-shards`: the checks CI runs on the output
+//! of `reproduce-figures`.
+//!
+//! - `check-results DIR`: every file a reader opens is well-formed — both PNGs decode, both SVGs
+//!   parse as XML with an `<svg>` root, `results.json` has the schema the table is built from
+//!   (every agent of Fig. 2, one value per seed, rates in [0, 1]) and `results.md` holds the
+//!   table.
+//! - `check-shards`: the sweep spread over two shards and merged gives the same runs, curves and
+//!   table as the sweep run at once. It uses the deterministic tiny configs of
+//!   `xtask/configs/tiny` (one worker per expert: a multi-worker A3C run is not bit-reproducible)
+//!   and compares everything but wall times.
+
+use std::collections::BTreeSet;
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, bail, ensure};
+use serde::Deserialize;
+
+use crate::reproduce::{self, AGENTS, MergeArgs, ReproduceArgs};
+use crate::root;
+
+#[derive(clap::Args, Debug)]
+pub struct CheckResultsArgs {
+    /// The output directory of `reproduce-figures` or `merge-results`.
+    dir: PathBuf,
+}
+
+#[derive(clap::Args, Debug)]
+pub struct CheckShardsArgs {
+    /// Working directory (default: target/check-shards); emptied first.
+    #[arg(long)]
+    work: Option<PathBuf>,
+}
+
+/// The part of `results.json` a reader relies on (`experiments::results::Results`).
+#[derive(Deserialize, Debug)]
+struct Results {
+    agents: Vec<AgentRow>,
+    incomplete: Vec<String>,
+}
+
+#[derive(Deserialize, Debug)]
+struct Spread {
+    mean: f64,
+    std: f64,
+    per_seed: Vec<f64>,
+}
+
+#[derive(Deserialize, Debug)]
+struct AgentRow {
+    agent: String,
+    seeds: Vec<u64>,
+    final_success: Spread,
+    final_mean_length: Spread,
+    pct_of_pomdp_expert: Option<f64>,
+    env_steps: Spread,
+    wall_s: Spread,
+    eval_episodes: u64,
+    #[allow(dead_code, reason = "checked by its type only")]
+    eval_greedy: bool,
+    paper_claim: String,
+    commits: Vec<String>,
+    configs: serde_json::Map<String, serde_json::Value>,
+}
+
+fn check_png(path: &Path) -> Result<(u32, u32)> {
+    let file = std::fs::File::open(path).with_context(|| format!("opening {}", path.display()))?;
+    let mut reader = png::Decoder::new(std::io::BufReader::new(file))
+        .read_info()
+        .with_context(|| format!("{} is not a PNG", path.display()))?;
+    let mut buf = vec![0; reader.output_buffer_size()];
+    let info = reader.next_frame(&mut buf).with_context(|| format!("decoding {}", path.display()))?;
+    ensure!(
+        info.width >= 200 && info.height >= 200,
+        "{} is only {}x{}",
+        path.display(),
+        info.width,
+        info.height
+    );
+    // A figure is not one flat colour.
+    let first = buf.get(..4).unwrap_or_default().to_vec();
+    ensure!(buf.chunks(4).any(|px| px != first.as_slice()), "{} is blank", path.display());
+    Ok((info.width, info.height))
+}
+
+fn check_svg(path: &Path, must_contain: &[&str]) -> Result<()> {
+    let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let doc = roxmltree::Document::parse(&text).with_context(|| format!("{} is not XML", path.display()))?;
+    let svg = doc.root_element();
+    ensure!(
+        svg.tag_name().name() == "svg",
+        "{}: the root element is <{}>",
+        path.display(),
+        svg.tag_name().name()
+    );
+    let texts: String = doc.descendants().filter_map(|n| n.text()).collect();
+    for want in must_contain {
+        ensure!(texts.contains(want), "{}: no text {want:?}", path.display());
+    }
+    Ok(())
+}
+
+fn check_rate(what: &str, v: f64) -> Result<()> {
+    ensure!((0.0..=1.0).contains(&v), "{what} = {v} is not a rate in [0, 1]");
+    Ok(())
+}
+
+fn check_json(path: &Path) -> Result<Results> {
+    let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let r: Results = serde_json::from_str(&text)
+        .with_context(|| format!("{} does not have the schema", path.display()))?;
+    let names: BTreeSet<&str> = r.agents.iter().map(|a| a.agent.as_str()).collect();
+    for (agent, _) in AGENTS {
+        ensure!(names.contains(agent), "{}: no row for {agent}", path.display());
+    }
+    ensure!(r.incomplete.is_empty(), "{}: incomplete runs {:?}", path.display(), r.incomplete);
+    for a in &r.agents {
+        let n = a.seeds.len();
+        ensure!(n > 0, "{}: no seeds", a.agent);
+        for (what, s) in [
+            ("final_success", &a.final_success),
+            ("final_mean_length", &a.final_mean_length),
+            ("env_steps", &a.env_steps),
+            ("wall_s", &a.wall_s),
+        ] {
+            ensure!(
+                s.per_seed.len() == n,
+                "{}: {what} has {} values for {n} seeds",
+                a.agent,
+                s.per_seed.len()
+            );
+            ensure!(
+                s.mean.is_finite() && s.std.is_finite() && s.std >= 0.0,
+                "{}: {what} is not finite",
+                a.agent
+            );
+        }
+        for v in &a.final_success.per_seed {
+            check_rate(&format!("{} final_success", a.agent), *v)?;
+        }
+        ensure!(a.env_steps.mean > 0.0 && a.eval_episodes > 0, "{}: no steps or no evaluation", a.agent);
+        ensure!(a.configs.len() == n, "{}: {} configs for {n} seeds", a.agent, a.configs.len());
+        ensure!(!a.commits.is_empty() && !a.paper_claim.is_empty(), "{}: no commit or no claim", a.agent);
+        if let Some(p) = a.pct_of_pomdp_expert {
+            ensure!(p.is_finite() && p >= 0.0, "{}: % of expert {p}", a.agent);
+        }
+    }
+    Ok(r)
+}
+
+/// Checks one output directory; returns what it found, for the log.
+pub fn check_results_dir(dir: &Path) -> Result<String> {
+    let (w2, h2) = check_png(&dir.join("fig2.png"))?;
+    let (w4, h4) = check_png(&dir.join("fig4.png"))?;
+    check_svg(&dir.join("fig2.svg"), &["success rate", "pomdp-expert", "dagger-pomdp"])?;
+    check_svg(&dir.join("fig4.svg"), &["right bump", "left bump"])?;
+    let results = check_json(&dir.join("results.json"))?;
+    serde_json::from_str::<serde_json::Value>(&std::fs::read_to_string(dir.join("fig4.json"))?)
+        .context("fig4.json is not JSON")?;
+    let md = std::fs::read_to_string(dir.join("results.md"))?;
+    ensure!(md.contains("| agent |"), "results.md has no table");
+    for (agent, _) in AGENTS {
+        ensure!(md.contains(&format!("`{agent}`")), "results.md has no row for {agent}");
+    }
+    Ok(format!(
+        "fig2.png {w2}x{h2}, fig4.png {w4}x{h4}, both SVGs, results.json ({} agents), results.md, fig4.json",
+        results.agents.len()
+    ))
+}
+
+pub fn check_results(args: &CheckResultsArgs) -> Result<()> {
+    let found = check_results_dir(&args.dir)?;
+    println!("{}: well-formed: {found}", args.dir.display());
+    Ok(())
+}
+
+/// A curve without its wall-time column (the only column two identical runs may differ in).
+fn curve_sans_wall(path: &Path) -> Result<Vec<String>> {
+    let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap_or_default().split(',').collect();
+    let wall = header.iter().position(|h| *h == "wall_s");
+    let keep = |l: &str| -> String {
+        l.split(',')
+            .enumerate()
+            .filter(|(i, _)| Some(*i) != wall)
+            .map(|(_, f)| f)
+            .collect::<Vec<_>>()
+            .join(",")
+    };
+    Ok(std::iter::once(header.join(",")).map(|h| keep(&h)).chain(lines.map(keep)).collect())
+}
+
+/// A JSON value without any `wall_s` field, at any depth.
+fn sans_wall(v: &serde_json::Value) -> serde_json::Value {
+    match v {
+        serde_json::Value::Object(m) => serde_json::Value::Object(
+            m.iter().filter(|(k, _)| *k != "wall_s").map(|(k, v)| (k.clone(), sans_wall(v))).collect(),
+        ),
+        serde_json::Value::Array(a) => serde_json::Value::Array(a.iter().map(sans_wall).collect()),
+        other => other.clone(),
+    }
+}
+
+fn read_json(path: &Path) -> Result<serde_json::Value> {
+    serde_json::from_str(
+        &std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?,
+    )
+    .with_context(|| format!("parsing {}", path.display()))
+}
+
+/// A run's manifest without wall times, its expert named by run rather than by path (the
+/// shards' experts live in other directories).
+fn manifest(run: &Path) -> Result<serde_json::Value> {
+    let mut m = sans_wall(&read_json(&run.join("manifest.json"))?);
+    if let Some(e) = m.get_mut("expert")
+        && let Some(path) = e.as_str()
+    {
+        let name = Path::new(path).file_name().and_then(|n| n.to_str()).unwrap_or_default().to_string();
+        *e = serde_json::Value::String(name);
+    }
+    Ok(m)
+}
+
+fn run_names(dir: &Path) -> Result<BTreeSet<String>> {
+    let mut names = BTreeSet::new();
+    for e in std::fs::read_dir(dir.join("runs"))? {
+        let p = e?.path();
+        if p.join("manifest.json").is_file()
+            && let Some(n) = p.file_name().and_then(|n| n.to_str())
+        {
+            names.insert(n.to_string());
+        }
+    }
+    Ok(names)
+}
+
+/// Compares two sweep outputs run for run; `Ok` when they hold the same results.
+pub fn compare_outputs(a: &Path, b: &Path) -> Result<usize> {
+    let (na, nb) = (run_names(a)?, run_names(b)?);
+    ensure!(na == nb, "different runs: {na:?} and {nb:?}");
+    for name in &na {
+        let (ra, rb) = (a.join("runs").join(name), b.join("runs").join(name));
+        let (ma, mb) = (manifest(&ra)?, manifest(&rb)?);
+        ensure!(ma == mb, "{name}: manifests differ:\n{ma}\n{mb}");
+        ensure!(
+            read_json(&ra.join("config.json"))? == read_json(&rb.join("config.json"))?,
+            "{name}: configs differ"
+        );
+        let (ca, cb) = (curve_sans_wall(&ra.join("curve.csv"))?, curve_sans_wall(&rb.join("curve.csv"))?);
+        if ca != cb {
+            let row = ca.iter().zip(&cb).position(|(x, y)| x != y).unwrap_or(ca.len().min(cb.len()));
+            bail!("{name}: curves differ from row {row}: {:?} vs {:?}", ca.get(row), cb.get(row));
+        }
+    }
+    let (ja, jb) =
+        (sans_wall(&read_json(&a.join("results.json"))?), sans_wall(&read_json(&b.join("results.json"))?));
+    ensure!(ja == jb, "results.json differ beyond wall times");
+    Ok(na.len())
+}
+
+pub fn check_shards(args: &CheckShardsArgs) -> Result<()> {
+    let work = args.work.clone().unwrap_or_else(|| root().join("target").join("check-shards"));
+    if work.exists() {
+        std::fs::remove_dir_all(&work).with_context(|| format!("emptying {}", work.display()))?;
+    }
+    let configs = root().join("xtask").join("configs").join("tiny");
+    let sweep = |out: &Path, shard: Option<&str>| -> Result<()> {
+        let mut a = ReproduceArgs::for_check(out.to_path_buf(), configs.clone(), 2);
+        if let Some(s) = shard {
+            a.shard = Some(s.parse().map_err(anyhow::Error::msg)?);
+            a.no_figures = true;
+        }
+        reproduce::run(&a)
+    };
+    let whole = work.join("whole");
+    sweep(&whole, None)?;
+    sweep(&work.join("shard1"), Some("1/2"))?;
+    sweep(&work.join("shard2"), Some("2/2"))?;
+    let merged = work.join("merged");
+    reproduce::merge(&MergeArgs {
+        dirs: vec![work.join("shard1"), work.join("shard2")],
+        out: merged.clone(),
+    })?;
+    check_results_dir(&merged)?;
+    let n = compare_outputs(&whole, &merged)?;
+    println!(
+        "2 shards merged equal 1 run: {n} runs, their curves, manifests and results.json (wall times aside)"
+    );
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn wall_times_are_the_only_thing_ignored() {
+        let v = serde_json::json!({"a": 1, "wall_s": 2, "b": [{"wall_s": 3, "c": 4}]});
+        assert_eq!(sans_wall(&v), serde_json::json!({"a": 1, "b": [{"c": 4}]}));
+        let d = std::env::temp_dir().join(format!("xtask-curve-{}", std::process::id()));
+        std::fs::create_dir_all(&d).unwrap();
+        let p = d.join("curve.csv");
+        std::fs::write(&p, "env_steps,wall_s,eval_success\n0,0.1,0.5\n10,0.2,0.6\n").unwrap();
+        assert_eq!(curve_sans_wall(&p).unwrap(), ["env_steps,eval_success", "0,0.5", "10,0.6"]);
+        std::fs::remove_dir_all(&d).unwrap();
+    }
+
+    #[test]
+    fn a_results_file_missing_an_agent_is_refused() {
+        let d = std::env::temp_dir().join(format!("xtask-results-{}", std::process::id()));
+        std::fs::create_dir_all(&d).unwrap();
+        let p = d.join("results.json");
+        std::fs::write(&p, r#"{"agents": [], "incomplete": []}"#).unwrap();
+        let err = check_json(&p).unwrap_err();
+        assert!(format!("{err:#}").contains("no row for pomdp-expert"), "{err:#}");
+        std::fs::write(&p, r#"{"agents": 3}"#).unwrap();
+        assert!(check_json(&p).is_err());
+        std::fs::remove_dir_all(&d).unwrap();
+    }
+}
