@@ -216,8 +216,9 @@ pub const METRICS: [&str; 10] = [
 // ---------------------------------------------------------------------------------------
 
 /// The actor: an LSTM over history steps with a policy head. It is only ever given
-/// [`History`]s.
-fn actor_config(d_in: usize, n_actions: usize, c: &AsymA2cConfig) -> RecurrentNetConfig {
+/// [`History`]s. Public so that a policy loaded from a checkpoint (the robot runner) builds
+/// exactly the network the trainer saved.
+pub fn actor_config(d_in: usize, n_actions: usize, c: &AsymA2cConfig) -> RecurrentNetConfig {
     RecurrentNetConfig {
         d_in,
         hidden: c.lstm_hidden,

@@ -21,7 +21,7 @@ use agents::kernels::Backend;
 use agents::trainer::{Features, PrivilegedFeatures, Trainer};
 use agents::{Checkpoint, MlpActorCritic, MlpShape, policy};
 use anyhow::{Context, Result, bail};
-use belief::{BeliefEnv, COMPACT_INPUT_DIM, EXPERT_INPUT_DIM};
+use belief::{BeliefEnv, COMPACT_INPUT_DIM, EXPERT_INPUT_DIM, FingerBelief};
 use finger_sim::{FingerEnv, FingerObs, GRID, N_ACTIONS, STATE_DIM};
 use rand_pcg::Pcg64;
 use rl_core::Privileged;
@@ -121,6 +121,16 @@ impl BeliefFeatures {
     /// # Panics
     /// If `out.len() != self.len()`.
     pub fn write_into(&self, env: &BeliefEnv, out: &mut [f32]) {
+        self.write_belief(env.belief(), out);
+    }
+
+    /// Writes the input for a belief (conditioned on its own last observation, which is what
+    /// a [`BeliefEnv`] observes): the form for a belief tracked from observations that come
+    /// from elsewhere (the robot, [`crate::policy`]).
+    ///
+    /// # Panics
+    /// If `out.len() != self.len()`.
+    pub fn write_belief(&self, belief: &FingerBelief, out: &mut [f32]) {
         assert_eq!(out.len(), self.len(), "the POMDP expert's input has {} values", self.len());
         // The belief writers put `[θ/2, x_c/40]` first; with one-hot codes they write into the
         // tail and the head is overwritten.
@@ -131,8 +141,8 @@ impl BeliefFeatures {
         let (main, offsets) =
             out.split_at_mut(self.len() - if self.cart_offsets { 2 * N_OFFSETS } else { 0 });
         match self.input {
-            BeliefInput::Compact => env.write_compact_input(&mut main[head..]),
-            BeliefInput::Full => env.write_privileged(&mut main[head..]),
+            BeliefInput::Compact => belief.write_compact_input(&mut main[head..]),
+            BeliefInput::Full => belief.write_expert_input(&mut main[head..]),
         }
         rescale(&mut main[head + 2..], self.scale);
         if self.cart_offsets {
@@ -141,9 +151,9 @@ impl BeliefFeatures {
             // product of the cart position and 494 cells that a network must learn per
             // position. These are sums of the belief's own probabilities.
             offsets.fill(0.0);
-            let cart = i32::from(env.sim().obs().cart);
+            let cart = i32::from(belief.obs().cart);
             let base = GRID as i32 - 1;
-            for (pair, p) in env.belief().support() {
+            for (pair, p) in belief.support() {
                 let l = (i32::from(pair.left) - cart + base) as usize;
                 let r = (i32::from(pair.right) - cart + base) as usize;
                 offsets[l] += p as f32;
@@ -152,7 +162,7 @@ impl BeliefFeatures {
         }
         let out = main;
         if self.obs == ObsEncoding::OneHot {
-            let obs = env.sim().obs();
+            let obs = belief.obs();
             out[..3 + GRID].fill(0.0);
             out[obs.theta.index()] = 1.0;
             out[3 + usize::from(obs.cart)] = 1.0;

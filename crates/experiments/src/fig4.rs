@@ -49,22 +49,31 @@ pub struct Fig4Args {
     pub search: u64,
 }
 
-/// One recorded step: the belief after it and what the expert did.
+/// One recorded step: the belief after it and what the agent did.
 #[derive(Clone, Debug)]
-struct Moment {
-    action: Option<Action>,
-    theta: Theta,
-    cart: u8,
-    grid: Vec<f64>,
+pub struct Moment {
+    /// The action that led here (`None` at the start).
+    pub action: Option<Action>,
+    /// The observed angle.
+    pub theta: Theta,
+    /// The observed cart position.
+    pub cart: u8,
+    /// The belief after the step, row-major over `(x_l, x_r)`.
+    pub grid: Vec<f64>,
 }
 
-/// One greedy episode of the expert.
+/// One recorded episode: in simulation (the expert's, here) or on the robot
+/// (`crate::robot`).
 #[derive(Clone, Debug)]
-struct Episode {
-    index: u64,
-    bumps: (u8, u8),
-    moments: Vec<Moment>,
-    success: bool,
+pub struct Episode {
+    /// Its evaluation episode index.
+    pub index: u64,
+    /// Where the bumps were placed, `(x_l, x_r)`.
+    pub bumps: (u8, u8),
+    /// The start and every step.
+    pub moments: Vec<Moment>,
+    /// Whether the right bump was pushed right.
+    pub success: bool,
 }
 
 fn play(expert: &mut LoadedExpert, seed: u64, index: u64) -> Result<Episode> {
@@ -99,6 +108,39 @@ fn fruitless_sweep(ep: &Episode) -> Option<(usize, usize)> {
     let sweep_end = turn - 1;
     let contact = (1..ep.moments.len()).find(|&t| ep.moments[t].theta != Theta::Zero)?;
     (sweep_end >= MIN_SWEEP && contact > sweep_end).then_some((sweep_end, contact))
+}
+
+/// The four moments drawn for any episode, as `(name, step)`: the paper's (start, first
+/// step, end of a fruitless sweep, first contact) when the episode opens with a fruitless
+/// sweep; else the step before the first contact and the contact; else (no contact at all,
+/// as in a dry run) halfway and the last step. Episodes of one step repeat it.
+pub fn moments_of(ep: &Episode) -> Vec<(String, usize)> {
+    let last = ep.moments.len().saturating_sub(1);
+    let first = last.min(1);
+    let contact = (1..ep.moments.len()).find(|&t| ep.moments[t].theta != Theta::Zero);
+    let (third, fourth) = match (fruitless_sweep(ep), contact) {
+        (Some((end, contact)), _) => (("end of a fruitless sweep", end), ("first contact", contact)),
+        (None, Some(c)) => (("before first contact", c.saturating_sub(1).max(first)), ("first contact", c)),
+        (None, None) => (("halfway", last / 2), ("last step", last)),
+    };
+    [("start", 0), ("first step", first), third, fourth].iter().map(|&(n, t)| (n.to_string(), t)).collect()
+}
+
+/// Draws `moments` of `ep` (see [`moments_of`]) as `stem.png` and `stem.svg`.
+pub fn draw(stem: &std::path::Path, title: &str, ep: &Episode, moments: &[(String, usize)]) -> Result<()> {
+    let panels: Vec<BeliefPanel> = moments
+        .iter()
+        .map(|(name, t)| {
+            let m = &ep.moments[*t];
+            BeliefPanel {
+                title: format!("{name}, t = {t}"),
+                grid: m.grid.clone(),
+                cart: m.cart,
+                bumps: ep.bumps,
+            }
+        })
+        .collect();
+    figures::fig4(stem, title, &panels)
 }
 
 #[derive(Serialize)]
@@ -170,18 +212,6 @@ pub fn run(args: &Fig4Args) -> Result<()> {
         (if swept { "end of a fruitless sweep" } else { "before first contact" }.to_string(), end),
         ("first contact".to_string(), contact),
     ];
-    let panels: Vec<BeliefPanel> = names
-        .iter()
-        .map(|(name, t)| {
-            let m = &ep.moments[*t];
-            BeliefPanel {
-                title: format!("{name}, t = {t}"),
-                grid: m.grid.clone(),
-                cart: m.cart,
-                bumps: ep.bumps,
-            }
-        })
-        .collect();
     std::fs::create_dir_all(&args.out)?;
     let title = format!(
         "POMDP expert (greedy), evaluation episode {} of seed {seed}: cart starts at {start_cart}, bumps at x_l = {}, x_r = {}; pushed x_r after {} steps",
@@ -190,7 +220,7 @@ pub fn run(args: &Fig4Args) -> Result<()> {
         ep.bumps.1,
         ep.moments.len() - 1
     );
-    figures::fig4(&args.out.join("fig4"), &title, &panels)?;
+    draw(&args.out.join("fig4"), &title, &ep, &names)?;
     let record = Record {
         expert: args.expert.display().to_string(),
         seed,

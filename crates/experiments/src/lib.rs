@@ -1,5 +1,5 @@
 //! The implementation of the `experiments` command line: run directories, learning curves,
-//! statistics and figures.
+//! statistics, figures, observation-only policies and the robot runner.
 //!
 //! This library exists so that the binary's pieces can be tested and reused by `xtask`; it is
 //! application code, not a library for other crates, and therefore uses `anyhow` and does
@@ -11,8 +11,10 @@ pub mod dagger;
 pub mod experts;
 pub mod fig4;
 pub mod figures;
+pub mod policy;
 pub mod registry;
 pub mod results;
+pub mod robot;
 pub mod run;
 pub mod scripted;
 pub mod stats;

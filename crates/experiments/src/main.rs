@@ -27,6 +27,8 @@ enum Command {
     Eval(experiments::train::EvalArgs),
     /// Draw Fig. 4: the POMDP expert's belief along one episode.
     Fig4(experiments::fig4::Fig4Args),
+    /// Run a trained agent on a UR5e, the controller emulator (`--emulate`) or dry (`--dry-run`).
+    Robot(experiments::robot::RobotArgs),
 }
 
 #[derive(clap::Args, Debug)]
@@ -43,7 +45,7 @@ struct FiguresArgs {
 }
 
 fn main() -> Result<()> {
-    // Logs go to stderr, so that stdout carries only results (`eval`'s JSON line).
+    // Logs go to stderr, so that stdout carries only results (`eval`'s and `robot`'s JSON line).
     let filter = tracing_subscriber::EnvFilter::try_from_default_env()
         .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
     // Colours only on a terminal: log files (xtask's run logs) stay plain text.
@@ -53,6 +55,7 @@ fn main() -> Result<()> {
         Command::Train(args) => experiments::train::train(&args),
         Command::Eval(args) => experiments::train::eval(&args),
         Command::Fig4(args) => experiments::fig4::run(&args),
+        Command::Robot(args) => experiments::robot::run(&args),
         Command::Demo(args) => demo::run(&args),
         Command::Figures(args) => {
             let results = experiments::results::write_all(&args.runs, &args.out, &args.preamble)?;
