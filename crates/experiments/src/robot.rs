@@ -611,7 +611,8 @@ pub fn run_episodes<A: Arm, F: Finger, S: Scene>(
             ret += f64::from(step.reward);
             let t = env.last_transition().context("the robot environment reported no transition")?;
             if let Err(e) = belief.update(t.prev, t.action, t.obs, t.terminated) {
-                let msg = format!("episode {i}, step {}: {e}", actions.len());
+                // The filter's message names the step.
+                let msg = format!("episode {i}: {e}");
                 warn!("{msg}");
                 line.error = Some(msg.clone());
                 write_line(&line)?;
