@@ -44,7 +44,7 @@ fn learn(config: DaggerConfig, seed: u64, max_iterations: u64) -> (f64, u64) {
     let mut t = trainer(config, seed);
     while t.iteration() < max_iterations {
         t.iterate().unwrap();
-        if t.iteration() % 5 == 0 && t.evaluate(200, 77, true).unwrap().success_rate == 1.0 {
+        if t.iteration().is_multiple_of(5) && t.evaluate(200, 77, true).unwrap().success_rate == 1.0 {
             break;
         }
     }

@@ -647,7 +647,6 @@ pub fn run_episodes<A: Arm, F: Finger, S: Scene>(
         }
     }
     let wall_s = t0.elapsed().as_secs_f64();
-    drop(write_line);
     lines.flush()?;
     if let Some(ep) = &first {
         draw_first(ep, policy.agent(), spec)?;
@@ -708,7 +707,11 @@ fn draw_first(ep: &Episode, agent: &str, spec: &RunSpec<'_>) -> Result<()> {
     let ending = if ep.success { "pushed x_r right" } else { "did not push x_r right" };
     let title = format!(
         "{agent} on the {} ({}), episode {} of seed {}: cart starts at {}, bumps at x_l = {}, x_r = {}; {ending} after {steps} steps",
-        spec.target.replace('_', " "),
+        match spec.target {
+            "emulated" => "emulated arm",
+            "dry_run" => "arm, dry run",
+            _ => "arm",
+        },
         if spec.mode == ActMode::Greedy { "greedy" } else { "sampled" },
         ep.index,
         spec.seed,
