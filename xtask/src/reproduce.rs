@@ -118,8 +118,15 @@ struct RunSpec {
     threads: usize,
 }
 
-/// Builds the release `experiments` binary and returns its path.
+/// Builds the release `experiments` binary and returns its path; with `FINGER_EXPERIMENTS_BIN`
+/// set, uses that binary as it is (a cluster's prebuilt one, or a sweep that must keep one
+/// binary while the checkout changes under it; pair it with `FINGER_COMMIT`).
 pub fn build_experiments() -> Result<PathBuf> {
+    if let Some(bin) = std::env::var_os("FINGER_EXPERIMENTS_BIN") {
+        let bin = PathBuf::from(bin);
+        ensure!(bin.is_file(), "FINGER_EXPERIMENTS_BIN={} is not a file", bin.display());
+        return Ok(bin);
+    }
     let status = Command::new(std::env::var("CARGO").unwrap_or_else(|_| "cargo".into()))
         .current_dir(root())
         .args(["build", "--release", "--quiet", "--package", "experiments"])

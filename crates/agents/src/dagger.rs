@@ -169,6 +169,13 @@ pub struct DaggerConfig {
     /// Whether the learner takes its most likely action in the rollouts (true) or samples its
     /// policy (false). Ours: sampling, the policy that is evaluated.
     pub rollout_greedy: bool,
+    /// Decay the learning rate linearly over this many environment steps, to `lr_final_frac`
+    /// of `lr` (0: constant). Ours: with a constant rate the greedy learner keeps flipping
+    /// marginal decisions as the dataset grows (its success oscillates by ±5 points between
+    /// evaluations, `docs/results/dagger.md`); a decaying one settles, as A3C's does.
+    pub lr_decay_steps: u64,
+    /// The fraction of `lr` reached at the end of the decay. Ours.
+    pub lr_final_frac: f32,
 }
 
 impl Default for DaggerConfig {
@@ -185,11 +192,22 @@ impl Default for DaggerConfig {
             lr: 1e-3,
             max_grad_norm: 1.0,
             rollout_greedy: false,
+            lr_decay_steps: 0,
+            lr_final_frac: 0.1,
         }
     }
 }
 
 impl DaggerConfig {
+    /// The learning rate of the updates made after `env_steps` environment steps.
+    pub fn lr_at(&self, env_steps: u64) -> f32 {
+        if self.lr_decay_steps == 0 {
+            return self.lr;
+        }
+        let done = (env_steps as f64 / self.lr_decay_steps as f64).min(1.0) as f32;
+        self.lr * (1.0 - done * (1.0 - self.lr_final_frac))
+    }
+
     /// Checks every field, naming the first impossible one.
     pub fn validate(&self) -> Result<()> {
         if self.history == HistoryLen::Window(0) {
@@ -217,6 +235,12 @@ impl DaggerConfig {
         }
         if !(self.lr.is_finite() && self.lr > 0.0) {
             return Err(invalid(format!("dagger.lr must be positive and finite (got {})", self.lr)));
+        }
+        if !(self.lr_final_frac.is_finite() && (0.0..=1.0).contains(&self.lr_final_frac)) {
+            return Err(invalid(format!(
+                "dagger.lr_final_frac must be in [0, 1] (got {})",
+                self.lr_final_frac
+            )));
         }
         if !(self.max_grad_norm.is_finite() && self.max_grad_norm >= 0.0) {
             return Err(invalid(format!(
@@ -1014,6 +1038,8 @@ where
     /// Trains the learner on the whole dataset for [`DaggerConfig::updates_for`] minibatches.
     fn train_on_dataset(&mut self) -> Result<()> {
         let updates = self.config.updates_for(self.dataset.len());
+        // A function of the steps so far only, so a resumed run sets the same rate.
+        self.adam.set_learning_rate(self.config.lr_at(self.env_steps));
         let mode = self.config.history;
         // A fresh permutation of the units each iteration, reshuffled when exhausted.
         let units = self.dataset.units(mode);
@@ -1267,6 +1293,15 @@ mod tests {
     }
 
     #[test]
+    fn the_learning_rate_decays_linearly_then_stays() {
+        let c = DaggerConfig { lr: 1e-3, lr_decay_steps: 100, lr_final_frac: 0.1, ..DaggerConfig::default() };
+        assert_eq!(c.lr_at(0), 1e-3);
+        assert!((c.lr_at(50) - 5.5e-4).abs() < 1e-9, "{}", c.lr_at(50));
+        assert!((c.lr_at(100) - 1e-4).abs() < 1e-9 && (c.lr_at(10_000) - 1e-4).abs() < 1e-9);
+        assert_eq!(DaggerConfig::default().lr_at(10_000), DaggerConfig::default().lr);
+    }
+
+    #[test]
     fn validation_names_the_field() {
         let check = |c: DaggerConfig, field: &str| {
             let e = c.validate().unwrap_err().to_string();
@@ -1285,6 +1320,7 @@ mod tests {
         check(DaggerConfig { epochs_per_iter: f64::NAN, ..d() }, "dagger.epochs_per_iter");
         check(DaggerConfig { lr: -1.0, ..d() }, "dagger.lr");
         check(DaggerConfig { max_grad_norm: f32::INFINITY, ..d() }, "dagger.max_grad_norm");
+        check(DaggerConfig { lr_final_frac: 1.5, ..d() }, "dagger.lr_final_frac");
         let unknown = serde_json::from_str::<DaggerConfig>(r#"{"lr": 0.001, "bogus": 1}"#);
         assert!(unknown.is_err(), "unknown fields are refused");
     }
