@@ -75,6 +75,12 @@ pub const X_MIN: f64 = 1e3;
 /// [`X_MIN`] (or the latest first point) to the shortest run's end, so every point averages
 /// all seeds. Each run is interpolated linearly between its evaluations.
 pub fn mean_band(runs: &[Vec<(f64, f64)>], n_points: usize) -> Vec<(f64, f64, f64, f64)> {
+    // The untrained point (step 0) has no place on a logarithmic axis, and a line from it to
+    // the first evaluation would draw values nobody measured: each curve starts at its first
+    // evaluation after training began.
+    let trained: Vec<Vec<(f64, f64)>> =
+        runs.iter().map(|r| r.iter().copied().filter(|p| p.0 > 0.0).collect()).collect();
+    let runs = &trained;
     let end = runs.iter().filter_map(|r| r.last().map(|p| p.0)).fold(f64::INFINITY, f64::min);
     let start = runs.iter().filter_map(|r| r.first().map(|p| p.0)).fold(f64::NEG_INFINITY, f64::max);
     if !end.is_finite() || !start.is_finite() || end < start {
@@ -153,9 +159,12 @@ fn draw_fig2<DB: DrawingBackend>(
                 c.stroke_width(2),
             ))
             .map_err(err)?
-            .label(format!("{}: final level {:.1}% (dashed)", r.label, 100.0 * r.level))
+            .label(format!("{} final {:.1}%", r.label, 100.0 * r.level))
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 12, y)], c.stroke_width(2)));
     }
+    // One seed count for every agent goes into the caption (set by the caller); otherwise each
+    // label says its own.
+    let same_seeds = agents.windows(2).all(|w| w[0].runs.len() == w[1].runs.len());
     for a in agents {
         let c = PALETTE[a.color % PALETTE.len()];
         let band = mean_band(&a.runs, 120);
@@ -169,15 +178,15 @@ fn draw_fig2<DB: DrawingBackend>(
         chart
             .draw_series(LineSeries::new(band.iter().map(|p| (p.0, p.1)), c.stroke_width(3)))
             .map_err(err)?
-            .label(format!("{} ({n} seed{})", a.label, if n == 1 { "" } else { "s" }))
+            .label(if same_seeds { a.label.clone() } else { format!("{} ({n} seeds)", a.label) })
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 12, y)], c.stroke_width(3)));
     }
     chart
         .configure_series_labels()
-        .position(SeriesLabelPosition::MiddleLeft)
+        .position(SeriesLabelPosition::UpperLeft)
         .background_style(WHITE.mix(0.9))
         .border_style(BLACK)
-        .label_font(("sans-serif", 20))
+        .label_font(("sans-serif", 18))
         .draw()
         .map_err(err)?;
     root.present().map_err(err)?;
@@ -397,12 +406,12 @@ mod tests {
 
     #[test]
     fn the_band_covers_the_mean_and_stops_at_the_shortest_run() {
-        let runs = vec![vec![(0.0, 0.0), (10.0, 1.0)], vec![(0.0, 0.2), (5.0, 0.6)]];
+        let runs = vec![vec![(0.0, 0.0), (2.0, 0.5), (10.0, 1.0)], vec![(0.0, 0.2), (3.0, 0.3), (5.0, 0.6)]];
         let band = mean_band(&runs, 6);
         assert_eq!(band.last().unwrap().0, 5.0);
-        let runs = vec![vec![(0.0, 0.0), (1e5, 1.0)], vec![(0.0, 0.2), (5e4, 0.6)]];
+        let runs = vec![vec![(0.0, 0.0), (1e3, 0.1), (1e5, 1.0)], vec![(0.0, 0.2), (2e3, 0.3), (5e4, 0.6)]];
         let band = mean_band(&runs, 3);
-        assert_eq!(band.iter().map(|p| p.0.round()).collect::<Vec<_>>(), vec![X_MIN, 7071.0, 5e4]);
+        assert_eq!(band.iter().map(|p| p.0.round()).collect::<Vec<_>>(), vec![2e3, 1e4, 5e4]);
         for (_, m, lo, hi) in band {
             assert!(lo <= m && m <= hi);
         }

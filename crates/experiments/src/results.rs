@@ -221,6 +221,17 @@ pub fn markdown(results: &Results, preamble: &str) -> String {
     s
 }
 
+/// Fig. 2's caption: how many seeds each curve averages (when all agents have the same count),
+/// and what the band and the dashed lines are.
+fn fig2_title(agents: &[AgentCurves]) -> String {
+    let counts: std::collections::BTreeSet<usize> = agents.iter().map(|a| a.runs.len()).collect();
+    let seeds = match (counts.len(), counts.first()) {
+        (1, Some(n)) => format!("mean over {n} seeds"),
+        _ => "mean over seeds".to_string(),
+    };
+    format!("Finger domain: success rate ({seeds}, 95% bootstrap band; dashed: the experts' final levels)")
+}
+
 /// The success curves of every agent, for Fig. 2, and the experts' final levels.
 pub fn curves(runs_dir: &Path) -> Result<(Vec<AgentCurves>, Vec<Reference>)> {
     let (by_agent, _) = load_runs(runs_dir)?;
@@ -248,12 +259,7 @@ pub fn curves(runs_dir: &Path) -> Result<(Vec<AgentCurves>, Vec<Reference>)> {
 pub fn write_all(runs_dir: &Path, out_dir: &Path, preamble: &str) -> Result<Results> {
     std::fs::create_dir_all(out_dir)?;
     let (agents, refs) = curves(runs_dir)?;
-    figures::fig2(
-        &out_dir.join("fig2"),
-        "Finger domain: success rate of each agent (mean over seeds, 95% bootstrap band)",
-        &agents,
-        &refs,
-    )?;
+    figures::fig2(&out_dir.join("fig2"), &fig2_title(&agents), &agents, &refs)?;
     let results = collect(runs_dir)?;
     crate::run::write_atomic(
         &out_dir.join("results.json"),
