@@ -20,17 +20,30 @@ use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
 
 use crate::root;
 
-/// The agents of Fig. 2 and the run each one needs first (its expert), in run order.
-pub const AGENTS: [(&str, Option<&str>); 8] = [
+/// The rows of Fig. 2 and the run each one needs first (its expert), in run order. A row is an
+/// agent of `experiments train`, or a variant of one trained with another config
+/// (`configs/<mode>/<row>.json`, see [`trainer_of`]).
+pub const AGENTS: [(&str, Option<&str>); 10] = [
     ("pomdp-expert", None),
     ("mdp-expert", None),
     ("dagger-pomdp", Some("pomdp-expert")),
     ("dagger-mdp", Some("mdp-expert")),
+    ("dagger-pomdp-full-history", Some("pomdp-expert")),
+    ("dagger-mdp-full-history", Some("mdp-expert")),
     ("drqn", None),
     ("asym-a2c-belief", None),
     ("asym-a2c-state", None),
     ("asym-a2c-history-state", None),
 ];
+
+/// The suffix of a row that is its agent with the recurrent state carried over the whole
+/// episode (`"history": "full"` in the row's config): our extension of the paper's agents.
+pub const FULL_HISTORY: &str = "-full-history";
+
+/// The `experiments train --agent` of a row.
+pub fn trainer_of(row: &str) -> &str {
+    row.strip_suffix(FULL_HISTORY).unwrap_or(row)
+}
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Shard {
@@ -104,6 +117,13 @@ impl ReproduceArgs {
             no_figures: false,
             configs: Some(configs),
         }
+    }
+}
+
+impl RunSpec {
+    /// The run's directory name, `<row>__seed<seed>`.
+    fn name(&self) -> String {
+        self.dir.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default()
     }
 }
 
@@ -193,7 +213,7 @@ fn plan(args: &ReproduceArgs, out: &Path, exe: &Path) -> Result<Vec<RunSpec>> {
             let config = configs.join(format!("{agent}.json"));
             ensure!(config.is_file(), "no config for {agent}: {} is missing", config.display());
             let mut spec = RunSpec {
-                agent: agent.to_string(),
+                agent: trainer_of(agent).to_string(),
                 seed,
                 config,
                 dir: out.join("runs").join(format!("{agent}__seed{seed}")),
@@ -294,9 +314,8 @@ fn execute(exe: &Path, specs: &[RunSpec], jobs: usize, commit: &str) -> Result<(
                 total.inc(1);
                 if status.success() && is_complete(&spec.dir) {
                     multi.println(format!(
-                        "done {}__seed{} in {:.0} s",
-                        spec.agent,
-                        spec.seed,
+                        "done {} in {:.0} s",
+                        spec.name(),
                         started.elapsed().as_secs_f64()
                     ))?;
                 } else {
@@ -333,7 +352,7 @@ fn execute(exe: &Path, specs: &[RunSpec], jobs: usize, commit: &str) -> Result<(
                 let child = spawn(exe, spec, commit)?;
                 let bar = multi.insert_before(&total, ProgressBar::new(1));
                 bar.set_style(style.clone());
-                bar.set_prefix(format!("{}__seed{}", spec.agent, spec.seed));
+                bar.set_prefix(spec.name());
                 free = free.saturating_sub(spec.threads);
                 running.push((spec, child, bar, Instant::now()));
                 pending.remove(j);
@@ -478,6 +497,12 @@ pub fn merge(args: &MergeArgs) -> Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_variant_row_trains_its_agent() {
+        assert_eq!(trainer_of("dagger-pomdp-full-history"), "dagger-pomdp");
+        assert_eq!(trainer_of("drqn"), "drqn");
+    }
 
     #[test]
     fn shards_parse_and_refuse_nonsense() {

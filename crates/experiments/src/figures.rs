@@ -34,7 +34,7 @@ fn err<E: std::fmt::Display>(e: E) -> anyhow::Error {
 }
 
 /// A colour-blind-friendly palette (Okabe–Ito), one colour per agent in a fixed order.
-pub const PALETTE: [RGBColor; 8] = [
+pub const PALETTE: [RGBColor; 10] = [
     RGBColor(0, 114, 178),   // blue
     RGBColor(213, 94, 0),    // vermillion
     RGBColor(0, 158, 115),   // bluish green
@@ -43,6 +43,8 @@ pub const PALETTE: [RGBColor; 8] = [
     RGBColor(86, 180, 233),  // sky blue
     RGBColor(120, 120, 120), // grey
     RGBColor(0, 0, 0),       // black
+    RGBColor(0, 90, 50),     // dark green (the full-history variant of the row in bluish green)
+    RGBColor(140, 60, 0),    // brown
 ];
 
 /// One agent's curves: one `(env_steps, success)` sequence per seed.

@@ -16,7 +16,7 @@ use crate::run::{RunDir, Status};
 use crate::stats;
 
 /// The agents of Fig. 2, in the legend's order, with the paper's claim for each row.
-pub const AGENTS: [(&str, &str); 8] = [
+pub const AGENTS: [(&str, &str); 10] = [
     ("pomdp-expert", "A3C on the exact belief: solves the task nearly 100% of the time"),
     ("mdp-expert", "A3C on the full state: solves the task nearly 100% of the time (but never explores)"),
     ("dagger-pomdp", "about 95% of the POMDP expert, reliably across seeds"),
@@ -31,6 +31,14 @@ pub const AGENTS: [(&str, &str); 8] = [
     ),
     ("drqn", "about 82% of the maximum"),
     ("dagger-mdp", "the worst: plateaus below the others (never learns to explore)"),
+    (
+        "dagger-pomdp-full-history",
+        "not in the paper: DAgger from the POMDP expert with the LSTM state carried over the whole episode (our extension)",
+    ),
+    (
+        "dagger-mdp-full-history",
+        "not in the paper: DAgger from the MDP expert with the LSTM state carried over the whole episode (our extension)",
+    ),
 ];
 
 /// Mean, standard deviation and the per-seed values of one quantity.
@@ -98,6 +106,15 @@ struct LoadedRun {
 /// Complete runs by agent, and the directories of incomplete ones.
 type Loaded = (BTreeMap<String, Vec<LoadedRun>>, Vec<String>);
 
+/// The row of the table a run belongs to: its agent, or `<agent>-full-history` when its config
+/// carries the recurrent state over the whole episode (`"history": "full"` in any section).
+pub fn row_of(agent: &str, config: &serde_json::Value) -> String {
+    let full = config.as_object().is_some_and(|o| {
+        o.values().any(|section| section.get("history").and_then(|h| h.as_str()) == Some("full"))
+    });
+    if full { format!("{agent}-full-history") } else { agent.to_string() }
+}
+
 fn load_runs(runs_dir: &Path) -> Result<Loaded> {
     let mut by_agent: BTreeMap<String, Vec<LoadedRun>> = BTreeMap::new();
     let mut incomplete = Vec::new();
@@ -116,7 +133,7 @@ fn load_runs(runs_dir: &Path) -> Result<Loaded> {
             continue;
         }
         let config = run.config::<serde_json::Value>()?;
-        by_agent.entry(manifest.agent.clone()).or_default().push(LoadedRun {
+        by_agent.entry(row_of(&manifest.agent, &config)).or_default().push(LoadedRun {
             seed: manifest.seed,
             dir,
             manifest,
