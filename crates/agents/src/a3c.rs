@@ -233,6 +233,8 @@ struct Common<'a> {
     last_pusher: &'a AtomicUsize,
     switches: &'a AtomicU64,
     budget: u64,
+    /// Workers whose loop has ended; the last one to end wakes `main`.
+    finished: &'a AtomicUsize,
     main: std::thread::Thread,
 }
 
@@ -313,6 +315,9 @@ impl<E: Env> Worker<E> {
         if result.is_err() {
             c.abort.store(true, Ordering::SeqCst);
         }
+        // Counted before the wake-up: `JoinHandle::is_finished` turns true only once the thread
+        // has exited, after this line, so the main thread must not wait on it.
+        c.finished.fetch_add(1, Ordering::SeqCst);
         c.main.unpark();
         result
     }
@@ -608,6 +613,8 @@ where
         let max_active = AtomicUsize::new(0);
         let last_pusher = AtomicUsize::new(self.last_pusher);
         let switches = AtomicU64::new(0);
+        let finished = AtomicUsize::new(0);
+        let n_workers = self.workers.len();
         let common = Common {
             shared: &self.shared,
             counter: &counter,
@@ -618,6 +625,7 @@ where
             last_pusher: &last_pusher,
             switches: &switches,
             budget: self.budget,
+            finished: &finished,
             main: std::thread::current(),
         };
         let config = &self.config;
@@ -632,7 +640,7 @@ where
                 })
                 .collect();
             let mut last = Instant::now();
-            while !handles.iter().all(|h| h.is_finished()) {
+            while finished.load(Ordering::SeqCst) < n_workers {
                 std::thread::park_timeout(Duration::from_millis(200));
                 if last.elapsed() >= Duration::from_millis(200) {
                     progress(counter.load(Ordering::SeqCst));
