@@ -228,6 +228,7 @@ fn run_names(dir: &Path) -> Result<BTreeSet<String>> {
         let p = e?.path();
         if p.join("manifest.json").is_file()
             && let Some(n) = p.file_name().and_then(|n| n.to_str())
+            && !n.contains(".stale-")
         {
             names.insert(n.to_string());
         }

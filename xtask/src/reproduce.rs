@@ -464,7 +464,9 @@ pub fn merge(args: &MergeArgs) -> Result<()> {
         let runs = d.join("runs");
         for e in std::fs::read_dir(&runs).with_context(|| format!("reading {}", runs.display()))? {
             let path = e?.path();
-            if !path.join("manifest.json").is_file() {
+            // A run moved aside by `train --cache` (`DIR.stale-N`) is not part of the results.
+            let stale = path.file_name().and_then(|n| n.to_str()).is_some_and(|n| n.contains(".stale-"));
+            if !path.join("manifest.json").is_file() || stale {
                 continue;
             }
             let name = path.file_name().and_then(|n| n.to_str()).unwrap_or_default().to_string();

@@ -106,6 +106,12 @@ struct LoadedRun {
 /// Complete runs by agent, and the directories of incomplete ones.
 type Loaded = (BTreeMap<String, Vec<LoadedRun>>, Vec<String>);
 
+/// Whether `dir` is a run that `train --cache` moved aside (`DIR.stale-N`: another config or
+/// commit ran in its place); it belongs to no table.
+pub fn is_stale(dir: &Path) -> bool {
+    dir.file_name().and_then(|n| n.to_str()).is_some_and(|n| n.contains(".stale-"))
+}
+
 /// The row of the table a run belongs to: its agent, or `<agent>-full-history` when its config
 /// carries the recurrent state over the whole episode (`"history": "full"` in any section).
 pub fn row_of(agent: &str, config: &serde_json::Value) -> String {
@@ -122,7 +128,7 @@ fn load_runs(runs_dir: &Path) -> Result<Loaded> {
         .with_context(|| format!("reading {}", runs_dir.display()))?
         .flatten()
         .map(|e| e.path())
-        .filter(|p| p.join("manifest.json").is_file())
+        .filter(|p| p.join("manifest.json").is_file() && !is_stale(p))
         .collect();
     dirs.sort();
     for dir in dirs {
@@ -328,6 +334,9 @@ mod tests {
         let _ = std::fs::remove_dir_all(&root);
         let runs = root.join("runs");
         std::fs::create_dir_all(&runs).unwrap();
+        // A run that `train --cache` moved aside is not counted.
+        fake_run(&runs, "pomdp-expert", 0, 0.2);
+        std::fs::rename(runs.join("pomdp-expert__seed0"), runs.join("pomdp-expert__seed0.stale-1")).unwrap();
         fake_run(&runs, "pomdp-expert", 0, 1.0);
         fake_run(&runs, "pomdp-expert", 1, 0.98);
         fake_run(&runs, "dagger-pomdp", 0, 0.9);
@@ -335,6 +344,7 @@ mod tests {
         RunDir::create(&runs.join("drqn__seed0"), "drqn", 0, &serde_json::json!({})).unwrap();
         let results = write_all(&runs, &root.join("out"), "test").unwrap();
         assert_eq!(results.agents.len(), 2);
+        assert_eq!(results.agents[0].seeds, [0, 1]);
         let dagger = &results.agents[1];
         assert_eq!(dagger.agent, "dagger-pomdp");
         assert!((dagger.pct_of_pomdp_expert.unwrap() - 100.0 * 0.945 / 0.99).abs() < 1e-9);
