@@ -227,8 +227,8 @@ fn run_names(dir: &Path) -> Result<BTreeSet<String>> {
     for e in std::fs::read_dir(dir.join("runs"))? {
         let p = e?.path();
         if p.join("manifest.json").is_file()
+            && !reproduce::is_stale(&p)
             && let Some(n) = p.file_name().and_then(|n| n.to_str())
-            && !n.contains(".stale-")
         {
             names.insert(n.to_string());
         }

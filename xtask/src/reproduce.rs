@@ -227,6 +227,13 @@ fn plan(args: &ReproduceArgs, out: &Path, exe: &Path) -> Result<Vec<RunSpec>> {
     Ok(specs)
 }
 
+/// Whether `dir` is a run that `train --cache` moved aside (`DIR.stale-N`); such a run is part
+/// of no result (the same rule as `experiments::results::is_stale`, on the other side of the
+/// process boundary).
+pub fn is_stale(dir: &Path) -> bool {
+    dir.file_name().and_then(|n| n.to_str()).is_some_and(|n| n.contains(".stale-"))
+}
+
 fn is_complete(dir: &Path) -> bool {
     std::fs::read_to_string(dir.join("manifest.json"))
         .ok()
@@ -464,9 +471,7 @@ pub fn merge(args: &MergeArgs) -> Result<()> {
         let runs = d.join("runs");
         for e in std::fs::read_dir(&runs).with_context(|| format!("reading {}", runs.display()))? {
             let path = e?.path();
-            // A run moved aside by `train --cache` (`DIR.stale-N`) is not part of the results.
-            let stale = path.file_name().and_then(|n| n.to_str()).is_some_and(|n| n.contains(".stale-"));
-            if !path.join("manifest.json").is_file() || stale {
+            if !path.join("manifest.json").is_file() || is_stale(&path) {
                 continue;
             }
             let name = path.file_name().and_then(|n| n.to_str()).unwrap_or_default().to_string();
