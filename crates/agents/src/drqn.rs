@@ -87,6 +87,13 @@ pub struct DrqnConfig {
     // Deviation from paper: H&S used Adadelta (lr 0.1, ρ 0.95); Adam at 1e-4 is the common
     // replacement for DQN-family agents (Rainbow used 6.25e-5, R2D2 1e-4).
     pub lr: f32,
+    /// Environment steps over which the learning rate decays linearly from `lr` to
+    /// `lr · lr_final_frac` (0: constant, as in H&S and DQN). Ours, off by default: an option
+    /// against the swings of the greedy policy late in long runs (`docs/results/baselines.md`,
+    /// "DRQN's collapse").
+    pub lr_decay_steps: u64,
+    /// The learning rate's fraction of `lr` from `lr_decay_steps` on.
+    pub lr_final_frac: f32,
     /// Adam ε. Source: PyTorch's default (1e-8).
     pub adam_eps: f32,
     /// Sequences per update. Source: DQN's minibatch (32), counted in sequences as H&S do.
@@ -143,6 +150,8 @@ impl Default for DrqnConfig {
             q_hidden: vec![256, 256],
             gamma: 0.99,
             lr: 1e-4,
+            lr_decay_steps: 0,
+            lr_final_frac: 0.1,
             adam_eps: 1e-8,
             batch_size: 32,
             sequence_len: 16,
@@ -216,6 +225,7 @@ impl DrqnConfig {
             }
         }
         for (name, v) in [
+            ("lr_final_frac", self.lr_final_frac),
             ("epsilon_start", self.epsilon_start),
             ("epsilon_end", self.epsilon_end),
             ("eval_epsilon", self.eval_epsilon),
@@ -231,6 +241,21 @@ impl DrqnConfig {
     /// `epsilon_decay_steps`, constant after.
     pub fn epsilon_schedule(&self) -> Linear {
         Linear { start: self.epsilon_start, end: self.epsilon_end, steps: self.epsilon_decay_steps }
+    }
+
+    /// The learning rate over the run: `lr` decaying linearly to `lr · lr_final_frac` over
+    /// `lr_decay_steps`, or the constant `lr`.
+    pub fn lr_schedule(&self) -> Linear {
+        if self.lr_decay_steps == 0 {
+            Linear::constant(self.lr)
+        } else {
+            Linear { start: self.lr, end: self.lr * self.lr_final_frac, steps: self.lr_decay_steps }
+        }
+    }
+
+    /// The learning rate of an update made once `env_steps` steps were collected.
+    pub fn lr_at(&self, env_steps: u64) -> f32 {
+        self.lr_schedule().at(env_steps)
     }
 
     /// ε of an acting step taken after `env_steps` steps.
@@ -727,6 +752,7 @@ where
             counted += f64::from(wt);
         }
         let (norm, coef) = clip_coefficient(&[self.online.net().grads()], self.config.max_grad_norm);
+        self.optimizer.set_learning_rate(self.config.lr_at(self.env_steps));
         let (params, grads) = self.online.net_mut().params_and_grads();
         self.optimizer.step_scaled(params, grads, coef);
         self.updates += 1;
@@ -1041,6 +1067,18 @@ mod tests {
         }
         for c in counts {
             assert!((c as f64 / 2000.0 - 1.0).abs() < 0.1, "{counts:?}");
+        }
+    }
+
+    #[test]
+    fn the_learning_rate_decays_linearly_then_stays_or_is_constant() {
+        let c = DrqnConfig { lr: 1e-3, lr_decay_steps: 100, lr_final_frac: 0.1, ..DrqnConfig::default() };
+        assert_eq!(c.lr_at(0), 1e-3);
+        assert!((c.lr_at(50) - 5.5e-4).abs() < 1e-9, "{}", c.lr_at(50));
+        assert!((c.lr_at(100) - 1e-4).abs() < 1e-9 && (c.lr_at(10_000) - 1e-4).abs() < 1e-9);
+        assert_eq!(DrqnConfig::default().lr_at(10_000), DrqnConfig::default().lr);
+        for bad in [-0.1, 1.5, f32::NAN] {
+            assert!(DrqnConfig { lr_final_frac: bad, ..DrqnConfig::default() }.validate().is_err(), "{bad}");
         }
     }
 

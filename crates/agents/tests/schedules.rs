@@ -1,6 +1,6 @@
 //! Issue 12: the coefficient that reaches the gradient follows its schedule, for every
 //! algorithm that anneals one (A3C's and asymmetric A2C's learning rate and entropy bonus,
-//! DAgger's learning rate, DRQN's ε, which reaches the action choice).
+//! DAgger's and DRQN's learning rates, DRQN's ε, which reaches the action choice).
 //!
 //! The bug it pins: asymmetric A2C computed the annealed entropy bonus but handed the raw
 //! `entropy_coef` to the policy gradient and the loss, so only the `charts/entropy_coef`
@@ -228,4 +228,38 @@ fn drqn_epsilon_follows_its_schedule() {
         |v: f32| drqn(DrqnConfig { epsilon_start: v, epsilon_end: v, epsilon_decay_steps: 64, ..c.clone() });
     let expected = |before: u64, _: u64| 1.0 - before.min(64) as f32 / 64.0;
     follows_schedule("drqn epsilon", drqn(scheduled), &constant, &expected, 6);
+}
+
+// -------------------------------------------------------------------------------------------
+// DRQN: the learning rate of an update is the schedule's at the steps collected when it is due
+// -------------------------------------------------------------------------------------------
+
+#[test]
+fn drqn_learning_rate_follows_its_schedule() {
+    let c = DrqnConfig {
+        history: HistoryLen::Window(4),
+        envs: 16,
+        lstm_hidden: 16,
+        q_hidden: vec![16],
+        batch_size: 4,
+        learning_starts: 0,
+        // One update per acting step of the 16 environments.
+        train_every: 16,
+        lr: LR,
+        ..DrqnConfig::default()
+    };
+    let drqn = |config: DrqnConfig| -> Box<dyn Trainer> {
+        Box::new(Drqn::new(config, 13, Box::new(|| memory_envs::CueRecall::new(4, 3))).unwrap())
+    };
+    // Half the rate over 256 steps (16 acting steps): LR · (1 - t/512) at t = 16 k, all exact
+    // in binary, then LR/2 from 256 on. No update is made before the first episode (5 steps)
+    // is stored, and a unit without an update leaves the optimizer's recorded rate where it
+    // was, so the scheduled run first takes 8 acting steps (128) alone; each of the 10 units
+    // compared (t = 144 ..= 288) then makes exactly one update, the last two on the tail.
+    let (decay, frac) = (256u64, 0.5f32);
+    let mut scheduled = drqn(DrqnConfig { lr_decay_steps: decay, lr_final_frac: frac, ..c.clone() });
+    scheduled.train_until(128, &mut |_| {}).unwrap();
+    let constant = |v: f32| drqn(DrqnConfig { lr: v, lr_decay_steps: 0, ..c.clone() });
+    let expected = move |_: u64, after: u64| LR + (LR * frac - LR) * (after.min(decay) as f32 / decay as f32);
+    follows_schedule("drqn lr", scheduled, &constant, &expected, 10);
 }
