@@ -227,11 +227,7 @@ impl DaggerConfig {
     /// The learning rate over the run: `lr` decaying linearly to `lr · lr_final_frac` over
     /// `lr_decay_steps`, or the constant `lr`.
     pub fn lr_schedule(&self) -> Linear {
-        if self.lr_decay_steps == 0 {
-            Linear::constant(self.lr)
-        } else {
-            Linear { start: self.lr, end: self.lr * self.lr_final_frac, steps: self.lr_decay_steps }
-        }
+        Linear::to_fraction(self.lr, self.lr_final_frac, self.lr_decay_steps)
     }
 
     /// The learning rate of the updates made after `env_steps` environment steps.

@@ -246,11 +246,7 @@ impl DrqnConfig {
     /// The learning rate over the run: `lr` decaying linearly to `lr · lr_final_frac` over
     /// `lr_decay_steps`, or the constant `lr`.
     pub fn lr_schedule(&self) -> Linear {
-        if self.lr_decay_steps == 0 {
-            Linear::constant(self.lr)
-        } else {
-            Linear { start: self.lr, end: self.lr * self.lr_final_frac, steps: self.lr_decay_steps }
-        }
+        Linear::to_fraction(self.lr, self.lr_final_frac, self.lr_decay_steps)
     }
 
     /// The learning rate of an update made once `env_steps` steps were collected.
@@ -1071,11 +1067,7 @@ mod tests {
     }
 
     #[test]
-    fn the_learning_rate_decays_linearly_then_stays_or_is_constant() {
-        let c = DrqnConfig { lr: 1e-3, lr_decay_steps: 100, lr_final_frac: 0.1, ..DrqnConfig::default() };
-        assert_eq!(c.lr_at(0), 1e-3);
-        assert!((c.lr_at(50) - 5.5e-4).abs() < 1e-9, "{}", c.lr_at(50));
-        assert!((c.lr_at(100) - 1e-4).abs() < 1e-9 && (c.lr_at(10_000) - 1e-4).abs() < 1e-9);
+    fn the_learning_rate_is_constant_by_default_and_its_final_fraction_is_checked() {
         assert_eq!(DrqnConfig::default().lr_at(10_000), DrqnConfig::default().lr);
         for bad in [-0.1, 1.5, f32::NAN] {
             assert!(DrqnConfig { lr_final_frac: bad, ..DrqnConfig::default() }.validate().is_err(), "{bad}");

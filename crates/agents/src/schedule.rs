@@ -31,6 +31,12 @@ impl Linear {
         Self { start, end: 0.0, steps }
     }
 
+    /// `start` decaying linearly to `start · final_frac` over `steps`, or the constant `start`
+    /// when `steps == 0` (DAgger's and DRQN's `lr_decay_steps` / `lr_final_frac`).
+    pub fn to_fraction(start: f32, final_frac: f32, steps: u64) -> Self {
+        if steps == 0 { Self::constant(start) } else { Self { start, end: start * final_frac, steps } }
+    }
+
     /// `value` decaying to 0 over `steps` if `anneal`, else constant (the two actor-critics'
     /// `*_anneal` switches).
     pub fn annealed_if(anneal: bool, value: f32, steps: u64) -> Self {
@@ -71,6 +77,15 @@ mod tests {
             assert!([0, 1, 77, u64::MAX].iter().all(|&t| s.at(t) == 0.25), "{s:?}");
         }
         assert_eq!(Linear::annealed_if(false, 0.5, 10), Linear::constant(0.5));
+    }
+
+    #[test]
+    fn a_decay_to_a_fraction_ends_there_or_is_constant_without_steps() {
+        let s = Linear::to_fraction(1e-3, 0.1, 100);
+        assert_eq!(s.at(0), 1e-3);
+        assert!((s.at(50) - 5.5e-4).abs() < 1e-9, "{}", s.at(50));
+        assert!((s.at(100) - 1e-4).abs() < 1e-9 && (s.at(10_000) - 1e-4).abs() < 1e-9);
+        assert_eq!(Linear::to_fraction(1e-3, 0.1, 0), Linear::constant(1e-3));
     }
 
     #[test]
