@@ -88,9 +88,9 @@ pub struct DrqnConfig {
     // replacement for DQN-family agents (Rainbow used 6.25e-5, R2D2 1e-4).
     pub lr: f32,
     /// Environment steps over which the learning rate decays linearly from `lr` to
-    /// `lr · lr_final_frac` (0: constant, as in H&S and DQN). Ours, off by default: an option
-    /// against the swings of the greedy policy late in long runs (`docs/results/baselines.md`,
-    /// "DRQN's collapse").
+    /// `lr · lr_final_frac` (0: constant, as in H&S and DQN). Ours, off by default: tried against
+    /// the swings of the greedy policy late in long runs, and measured not to stop them on the
+    /// two seeds run (`docs/results/baselines.md`, "DRQN's collapse").
     pub lr_decay_steps: u64,
     /// The learning rate's fraction of `lr` from `lr_decay_steps` on.
     pub lr_final_frac: f32,
