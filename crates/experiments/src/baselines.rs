@@ -208,7 +208,7 @@ macro_rules! asym_agent_config {
                 check_critic($name, &self.asym_a2c, $kind)
             }
             fn threads(&self) -> usize {
-                1
+                self.asym_a2c.threads
             }
         }
     };
@@ -284,6 +284,17 @@ mod tests {
             let mut t = agent.build(&resolved.json, 3, None).unwrap();
             let e = t.evaluate(2, 1, true).unwrap();
             assert_eq!(e.episodes, 2);
+        }
+    }
+
+    /// The sweep's scheduler counts a run as this many jobs: a two-thread actor-critic
+    /// keeps both cores busy.
+    #[test]
+    fn a_two_thread_actor_critic_reports_two_threads() {
+        for name in ["asym-a2c-belief", "asym-a2c-state", "asym-a2c-history-state"] {
+            let agent = registry::find(name).unwrap();
+            let r = agent.resolve(Some(r#"{"asym_a2c": {"threads": 2}}"#), "t.json", None).unwrap();
+            assert_eq!(r.threads, 2, "{name}");
         }
     }
 
