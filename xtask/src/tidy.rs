@@ -11,6 +11,7 @@ use crate::root;
 /// direction of ARCHITECTURE.md; change both together.
 const ALLOWED: &[(&str, &[&str])] = &[
     ("rl-core", &[]),
+    ("workspace-hack", &[]),
     ("isa", &[]),
     ("finger-sim", &["rl-core"]),
     ("belief", &["rl-core", "finger-sim", "isa"]),
@@ -18,8 +19,14 @@ const ALLOWED: &[(&str, &[&str])] = &[
     ("robot-ur5e", &["rl-core", "finger-sim"]),
     ("finger-py", &["rl-core", "finger-sim", "belief"]),
     ("rock-sample", &["rl-core"]),
-    ("experiments", &["rl-core", "isa", "finger-sim", "belief", "agents", "robot-ur5e", "rock-sample"]),
-    ("xtask", &["rl-core", "isa", "finger-sim", "belief", "agents", "robot-ur5e", "experiments"]),
+    (
+        "experiments",
+        &["rl-core", "isa", "finger-sim", "belief", "agents", "robot-ur5e", "rock-sample", "workspace-hack"],
+    ),
+    (
+        "xtask",
+        &["rl-core", "isa", "finger-sim", "belief", "agents", "robot-ur5e", "experiments", "workspace-hack"],
+    ),
 ];
 
 /// Dev-dependencies between siblings that the direction rule would call "up", each a test that

@@ -1,0 +1,2 @@
+// Present only so that `syn` is a build-dependency (see Cargo.toml).
+fn main() {}

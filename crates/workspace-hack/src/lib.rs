@@ -1,0 +1,1 @@
+//! Nothing to import: see this crate's `Cargo.toml` for why it exists.
