@@ -51,7 +51,8 @@ pub fn measure(package: Option<&str>, filter: Option<&str>, quick: bool) -> Resu
     let root = crate::root();
     let started = SystemTime::now();
     let mut cmd = Command::new(std::env::var("CARGO").unwrap_or_else(|_| "cargo".into()));
-    cmd.current_dir(&root).arg("bench");
+    // The release profile, which `cargo test --release` has already built the workspace in.
+    cmd.current_dir(&root).args(["bench", "--profile", "release"]);
     match package {
         Some(p) => cmd.args(["--package", p]),
         None => cmd.arg("--workspace"),

@@ -12,6 +12,7 @@ use crate::root;
 const ALLOWED: &[(&str, &[&str])] = &[
     ("rl-core", &[]),
     ("workspace-hack", &[]),
+    ("bench-pair", &[]),
     ("isa", &[]),
     ("finger-sim", &["rl-core"]),
     ("belief", &["rl-core", "finger-sim", "isa"]),
@@ -36,6 +37,9 @@ const DEV_SIDEWAYS: &[(&str, &str)] = &[
     // `tests/tabular.rs` runs `belief`'s generic tabular filter beside `RockBelief`.
     ("rock-sample", "belief"),
 ];
+
+/// Dev-only leaves any crate's tests and benches may use: they depend on no workspace crate.
+const DEV_LEAVES: &[&str] = &["bench-pair"];
 
 fn metadata() -> serde_json::Value {
     let out = Command::new(std::env::var("CARGO").unwrap_or_else(|_| "cargo".into()))
@@ -93,7 +97,7 @@ fn dependency_direction_is_respected() {
             let below = ok.contains(d.as_str())
                 || ok.iter().any(|o| allowed.get(o).is_some_and(|s| s.contains(d.as_str())));
             let sideways = DEV_SIDEWAYS.contains(&(krate.as_str(), d.as_str()));
-            if !below && !sideways && d != &krate {
+            if !below && !sideways && !DEV_LEAVES.contains(&d.as_str()) && d != &krate {
                 problems.push(format!("{krate} has a dev-dependency on {d}, which points up"));
             }
         }

@@ -20,95 +20,23 @@
 use std::hint::black_box;
 use std::time::{Duration, Instant};
 
-use belief::golden::parse_episode;
+use episodes::{Cursor, Episode, recorded_episodes};
+
 use belief::{
     BeliefEnv, COMPACT_INPUT_DIM, EXPERT_INPUT_DIM, FingerBelief, FingerTables, Kernel, ReferenceFilter,
     TabularFilter,
 };
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
-use finger_sim::{Action, FingerEnv, FingerObs, legal_pairs};
+use finger_sim::{FingerObs, legal_pairs};
 use rl_core::{Env, Privileged, seed};
 
-#[derive(Clone, Copy, Debug)]
-struct Update {
-    prev: FingerObs,
-    action: Action,
-    next: FingerObs,
-    terminated: bool,
-}
+#[path = "common/episodes.rs"]
+mod episodes;
 
-struct Episode {
-    start: FingerObs,
-    updates: Vec<Update>,
-    /// Support size before each update (for the floor).
-    support_before: Vec<usize>,
-}
-
-fn recorded_episodes() -> Vec<Episode> {
-    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../tests/golden/finger_golden_a.jsonl");
-    let text = std::fs::read_to_string(path).expect("the golden file is in the repository");
-    let mut out = Vec::new();
-    for line in text.lines() {
-        let ep = parse_episode(line).expect("golden line parses");
-        let mut env = FingerEnv::new();
-        let start = env.reset_to(ep.start).expect("golden start is legal");
-        let mut belief = FingerBelief::new(start).expect("start observation is valid");
-        let mut updates = Vec::new();
-        let mut support_before = Vec::new();
-        for st in &ep.steps {
-            let prev = env.obs();
-            let step = env.step_action(st.a).expect("golden step is legal");
-            let u = Update { prev, action: st.a, next: step.obs, terminated: step.terminated };
-            support_before.push(belief.support_len());
-            belief.update(u.prev, u.action, u.next, u.terminated).expect("golden observation is possible");
-            updates.push(u);
-        }
-        out.push(Episode { start, updates, support_before });
-    }
-    out
-}
-
-/// Runs `iters` updates from a cursor over the episodes, resetting (untimed) at episode starts.
-struct Cursor {
-    episode: usize,
-    step: usize,
-}
-
-impl Cursor {
-    fn run<S, R, U>(
-        &mut self,
-        episodes: &[Episode],
-        iters: u64,
-        state: &mut S,
-        mut reset: R,
-        mut update: U,
-    ) -> Duration
-    where
-        R: FnMut(&mut S, &Episode),
-        U: FnMut(&mut S, &Episode, usize),
-    {
-        let mut left = iters;
-        let mut elapsed = Duration::ZERO;
-        while left > 0 {
-            let ep = &episodes[self.episode];
-            if self.step == 0 {
-                reset(state, ep);
-            }
-            let n = (ep.updates.len() - self.step).min(left as usize);
-            let t0 = Instant::now();
-            for k in self.step..self.step + n {
-                update(state, ep, k);
-            }
-            elapsed += t0.elapsed();
-            left -= n as u64;
-            self.step += n;
-            if self.step == ep.updates.len() {
-                self.step = 0;
-                self.episode = (self.episode + 1) % episodes.len();
-            }
-        }
-        elapsed
-    }
+/// The wall clock, as criterion samples it.
+fn wall() -> Duration {
+    static START: std::sync::OnceLock<Instant> = std::sync::OnceLock::new();
+    START.get_or_init(Instant::now).elapsed()
 }
 
 fn bench_fast(c: &mut Criterion, episodes: &[Episode], name: &str, kernel: Kernel, weighted: bool) {
@@ -121,7 +49,7 @@ fn bench_fast(c: &mut Criterion, episodes: &[Episode], name: &str, kernel: Kerne
         }
         p
     };
-    let mut cursor = Cursor { episode: 0, step: 0 };
+    let mut cursor = Cursor::default();
     c.benchmark_group("belief").throughput(Throughput::Elements(1)).bench_function(name, |b| {
         b.iter_custom(|iters| {
             cursor.run(
@@ -139,6 +67,7 @@ fn bench_fast(c: &mut Criterion, episodes: &[Episode], name: &str, kernel: Kerne
                     let u = ep.updates[k];
                     belief.update(u.prev, u.action, black_box(u.next), u.terminated).expect("possible");
                 },
+                wall,
             )
         })
     });
@@ -146,7 +75,7 @@ fn bench_fast(c: &mut Criterion, episodes: &[Episode], name: &str, kernel: Kerne
 
 fn bench_reference(c: &mut Criterion, episodes: &[Episode]) {
     let mut reference = ReferenceFilter::new(episodes[0].start).expect("valid start");
-    let mut cursor = Cursor { episode: 0, step: 0 };
+    let mut cursor = Cursor::default();
     c.benchmark_group("belief").throughput(Throughput::Elements(1)).bench_function("finger_reference", |b| {
         b.iter_custom(|iters| {
             cursor.run(
@@ -158,6 +87,7 @@ fn bench_reference(c: &mut Criterion, episodes: &[Episode]) {
                     let u = ep.updates[k];
                     reference.update(u.prev, u.action, black_box(u.next), u.terminated).expect("possible");
                 },
+                wall,
             )
         })
     });
@@ -169,7 +99,7 @@ fn bench_tabular(c: &mut Criterion, episodes: &[Episode]) {
         .map(|cart| tables.start_belief(FingerObs { theta: finger_sim::Theta::Zero, cart }))
         .collect();
     let mut filter = TabularFilter::new(tables.model());
-    let mut cursor = Cursor { episode: 0, step: 0 };
+    let mut cursor = Cursor::default();
     c.benchmark_group("belief").throughput(Throughput::Elements(1)).bench_function("tabular_finger", |b| {
         b.iter_custom(|iters| {
             cursor.run(
@@ -182,6 +112,7 @@ fn bench_tabular(c: &mut Criterion, episodes: &[Episode]) {
                     let o = FingerTables::observation_index(u.next, u.terminated);
                     filter.update(u.action.index(), black_box(o)).expect("possible");
                 },
+                wall,
             )
         })
     });
@@ -255,7 +186,7 @@ fn sum_support(w: &[f64]) -> f64 {
 
 fn bench_floor(c: &mut Criterion, episodes: &[Episode]) {
     let weights: Vec<f64> = (0..512).map(|i| 1.0 / (1.0 + i as f64)).collect();
-    let mut cursor = Cursor { episode: 0, step: 0 };
+    let mut cursor = Cursor::default();
     let mut sink = 0.0;
     c.benchmark_group("belief").throughput(Throughput::Elements(1)).bench_function(
         "sum_support_floor",
@@ -270,6 +201,7 @@ fn bench_floor(c: &mut Criterion, episodes: &[Episode]) {
                         let n = black_box(ep.support_before[k]);
                         *sink += sum_support(black_box(&weights[..n]));
                     },
+                    wall,
                 )
             })
         },
