@@ -1290,7 +1290,15 @@ mod tests {
     #[test]
     fn this_module_does_no_io_and_reads_no_clock() {
         let src = include_str!("codec.rs");
-        for forbidden in [concat!("std::", "net"), concat!("std::", "time"), concat!("Instant", "::now")] {
+        let forbidden = [
+            concat!("std::", "net"),
+            concat!("std::", "time"),
+            concat!("Instant", "::now"),
+            concat!("std::", "thread"),
+            concat!("std::", "fs"),
+            concat!("std::", "{"),
+        ];
+        for forbidden in forbidden {
             assert!(!src.contains(forbidden), "codec.rs mentions {forbidden}");
         }
     }
