@@ -26,7 +26,7 @@
 //! the track and its limits are checked against it before anything connects. A real
 //! controller (`--host`) needs a measured `--track` and a `--safety` file and refuses
 //! `--limits fast`; `--emulate` and `--dry-run` default to the emulated cell's files
-//! ([`robot_ur5e::emulator::cell_track`], [`robot_ur5e::emulator::cell_safety`]).
+//! ([`ur_emulator::cell_track`], [`ur_emulator::cell_safety`]).
 
 use std::cell::RefCell;
 use std::io::Write;
@@ -41,15 +41,15 @@ use belief::FingerBelief;
 use finger_sim::{FingerEnv, Theta};
 use rl_core::Env;
 use robot_ur5e::arm::{Arm, ArmError, ArmState, DryRunArm, UrArm, UrArmConfig};
-use robot_ur5e::control::ControlScriptConfig;
 use robot_ur5e::dashboard::DashboardClient;
-use robot_ur5e::emulator::{Emulator, EmulatorConfig, WorldConfig, cell_safety, cell_track};
 use robot_ur5e::env::{DashboardScene, FixedScene, OperatorScene, RobotEnv, RobotEnvConfig, Scene};
 use robot_ur5e::finger::{DryRunFinger, Finger, FingerError, UdpFinger};
-use robot_ur5e::safety::{ApprovedMove, MotionLimits, SafetyConfig, SafetyEnvelope};
+use robot_ur5e::safety::{ApprovedMove, SafetyConfig, SafetyEnvelope};
+use robot_ur5e::track::{ControlScriptConfig, MotionLimits};
 use serde::Serialize;
 use serde_json::{Value, json};
 use tracing::{info, warn};
+use ur_emulator::{Emulator, EmulatorConfig, WorldConfig, cell_safety, cell_track};
 
 use crate::fig4::{self, Episode, Moment};
 use crate::policy::{self, ActMode, FingerPolicy};

@@ -15,10 +15,9 @@ use agents::trainer::{eval_action_rng, eval_episode_seed};
 use experiments::policy::{self, ActMode};
 use experiments::robot::{Limits, connect_arm, emulator_program, logged_env};
 use finger_sim::FingerEnv;
-use robot_ur5e::emulator::cell_safety;
-use robot_ur5e::emulator::{Emulator, EmulatorConfig};
 use robot_ur5e::finger::UdpFinger;
 use serde_json::Value;
+use ur_emulator::{Emulator, EmulatorConfig, cell_safety};
 
 fn fixture() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/pomdp-expert")
@@ -239,8 +238,8 @@ fn a_real_host_needs_a_track_and_a_safety_file_and_never_gets_the_fast_limits() 
     // The address is never reached: every refusal comes before a connection.
     let host = ["--host", "192.0.2.10"];
     let track = out.join("track.json");
-    let world = robot_ur5e::emulator::WorldConfig::default();
-    let t = emulator_program(&world, robot_ur5e::safety::MotionLimits::CAUTIOUS);
+    let world = ur_emulator::WorldConfig::default();
+    let t = emulator_program(&world, robot_ur5e::track::MotionLimits::CAUTIOUS);
     std::fs::write(&track, serde_json::to_string(&t).unwrap()).unwrap();
     let safety = out.join("safety.json");
     std::fs::write(&safety, serde_json::to_string(&cell_safety(&world)).unwrap()).unwrap();

@@ -23,14 +23,13 @@ use std::time::{Duration, Instant};
 
 use crate::client::{ClientConfig, ClientError, RtdeClient};
 use crate::codec::Value;
-use crate::control::{
-    self, CMD_MOVE, CMD_NONE, CMD_STOP, ControlScriptConfig, ERR_BAD_CELL, STATE_READY, TrackError,
-};
+use crate::control::{self, CMD_MOVE, CMD_NONE, CMD_STOP, ERR_BAD_CELL, STATE_READY};
 use crate::dashboard::{DashboardClient, DashboardError};
 use crate::fields::modes;
 use crate::safety::{ApprovedMove, RobotState, SafetyError};
 use crate::script::{self, ScriptError};
 use crate::session::SessionConfig;
+use crate::track::{ControlScriptConfig, TrackError};
 
 /// What the controller reported in the last sample.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -126,9 +125,9 @@ pub enum ArmError {
         /// Where the program goes for that cell.
         would: [f64; 3],
         /// The approved limits.
-        limits: crate::safety::MotionLimits,
+        limits: crate::track::MotionLimits,
         /// The program's limits.
-        program: crate::safety::MotionLimits,
+        program: crate::track::MotionLimits,
     },
     /// The control program did not report ready after the upload.
     #[error("the control program did not start within {0:?}")]

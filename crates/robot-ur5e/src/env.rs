@@ -50,9 +50,9 @@ use finger_sim::{
 use rl_core::{Env, EnvSpec, Step};
 
 use crate::arm::{Arm, ArmError};
-use crate::control::ControlScriptConfig;
 use crate::finger::{Finger, FingerError};
 use crate::safety::{SafetyEnvelope, SafetyError};
+use crate::track::ControlScriptConfig;
 
 /// Who places the bumps and says whether one moved: an operator on a real table, the
 /// emulator on an emulated one.
@@ -89,16 +89,6 @@ impl Scene for FixedScene {
 
     fn bumps(&mut self) -> Result<BumpPair, SceneError> {
         self.bumps.ok_or_else(|| SceneError::Refused("no bumps placed".into()))
-    }
-}
-
-impl Scene for crate::emulator::EmulatorHandle {
-    fn place(&mut self, bumps: BumpPair) -> Result<(), SceneError> {
-        self.place_bumps(bumps.left, bumps.right).map_err(SceneError::Refused)
-    }
-
-    fn bumps(&mut self) -> Result<BumpPair, SceneError> {
-        Ok(self.scene().state.bumps)
     }
 }
 
@@ -526,7 +516,7 @@ mod tests {
             axis: [0.0, 1.0, 0.0],
             cell_m: 0.02,
             n_cells: 41,
-            limits: crate::safety::MotionLimits::CAUTIOUS,
+            limits: crate::track::MotionLimits::CAUTIOUS,
             register_offset: 24,
             watchdog_hz: 10.0,
             tool: None,

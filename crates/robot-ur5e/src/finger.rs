@@ -4,8 +4,8 @@
 //! software; the authors reach it through a small UDP text bridge: `set_rdda_stiffness,<s0>,<s1>`,
 //! `read_rdda_positions` (answered by a Python list or tuple of joint positions in rad),
 //! `home_rdda`, `init_rdda_stiffness`, ... — one datagram per request and one per reply.
-//! [`UdpFinger`] speaks that protocol; the emulator serves it too, and
-//! [`crate::emulator::EmulatorFinger`] is the in-process implementation.
+//! [`UdpFinger`] speaks that protocol; the emulator (the crate `ur-emulator`) serves it too,
+//! and its `EmulatorFinger` is the in-process implementation.
 //!
 //! The protocol has no request ids, so [`UdpFinger`] matches replies to requests in two ways
 //! that work with the authors' bridge unchanged: before each request it drops every datagram

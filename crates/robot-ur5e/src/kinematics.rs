@@ -1,6 +1,7 @@
-//! UR5e kinematics for the emulator: forward kinematics from the published DH parameters,
-//! a damped least-squares inverse that tracks a Cartesian path from the previous joint
-//! solution, and the axis-angle pose convention of RTDE (`[x, y, z, rx, ry, rz]`).
+//! UR5e kinematics for the emulator (and the safety envelope's orientation check): forward
+//! kinematics from the published DH parameters, a damped least-squares inverse that tracks a
+//! Cartesian path from the previous joint solution, and the axis-angle pose convention of RTDE
+//! (`[x, y, z, rx, ry, rz]`).
 //!
 //! The emulator reports `actual_TCP_pose = fk(actual_q)` at every cycle, so poses and joint
 //! values are consistent by construction; the inverse only decides which joint values a

@@ -14,25 +14,9 @@
 //! before anything moves. The property tests at the bottom drive random action sequences and
 //! random configurations through the envelope.
 
-use crate::control::{ControlScriptConfig, TrackError};
 use crate::fields::modes;
 use crate::kinematics::Frame;
-
-/// Speed, acceleration and stop deceleration of TCP moves.
-#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct MotionLimits {
-    /// TCP speed (m/s).
-    pub speed: f64,
-    /// TCP acceleration (m/s²).
-    pub accel: f64,
-    /// Deceleration of a stop (m/s²).
-    pub stop_decel: f64,
-}
-
-impl MotionLimits {
-    /// Conservative values for a first run next to people: 5 cm/s, 0.5 m/s², stop at 2 m/s².
-    pub const CAUTIOUS: MotionLimits = MotionLimits { speed: 0.05, accel: 0.5, stop_decel: 2.0 };
-}
+use crate::track::{ControlScriptConfig, MotionLimits, TrackError};
 
 /// An axis-aligned box in the base frame that the TCP must never leave.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]

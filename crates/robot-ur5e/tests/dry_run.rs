@@ -6,10 +6,10 @@
 use finger_sim::{FingerEnv, Theta};
 use rl_core::Env;
 use robot_ur5e::arm::DryRunArm;
-use robot_ur5e::control::ControlScriptConfig;
 use robot_ur5e::env::{FixedScene, RobotEnv, RobotEnvConfig, RobotEnvError};
 use robot_ur5e::finger::DryRunFinger;
-use robot_ur5e::safety::{MotionLimits, SafetyConfig, SafetyEnvelope, SafetyError, Workspace};
+use robot_ur5e::safety::{SafetyConfig, SafetyEnvelope, SafetyError, Workspace};
+use robot_ur5e::track::{ControlScriptConfig, MotionLimits};
 
 fn program() -> ControlScriptConfig {
     ControlScriptConfig {

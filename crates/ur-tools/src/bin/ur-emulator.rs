@@ -7,14 +7,12 @@
 //! and safety files (`DIR/track.json`, `DIR/safety.json`), which a driver pointed at this
 //! emulator with `--host` needs as it would for a real arm.
 
-#![allow(clippy::disallowed_types, clippy::disallowed_methods)] // sockets and clocks: see clippy.toml
-
 use std::net::IpAddr;
 
 use anyhow::{Context, Result};
 use clap::Parser;
 use robot_ur5e::codec::ControllerVersion;
-use robot_ur5e::emulator::{Emulator, EmulatorConfig};
+use ur_emulator::{Emulator, EmulatorConfig};
 
 #[derive(Parser, Debug)]
 #[command(
@@ -89,8 +87,8 @@ fn main() -> Result<()> {
     cfg.world.unlock_delay_s = args.unlock_delay_s;
     if let Some(dir) = &args.write_cell {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-        let track = robot_ur5e::emulator::cell_track(&cfg.world, robot_ur5e::safety::MotionLimits::CAUTIOUS);
-        let safety = robot_ur5e::emulator::cell_safety(&cfg.world);
+        let track = ur_emulator::cell_track(&cfg.world, robot_ur5e::track::MotionLimits::CAUTIOUS);
+        let safety = ur_emulator::cell_safety(&cfg.world);
         for (name, text) in [
             ("track.json", serde_json::to_string_pretty(&track)?),
             ("safety.json", serde_json::to_string_pretty(&safety)?),

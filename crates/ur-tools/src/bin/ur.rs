@@ -4,8 +4,6 @@
 //! `ur stream FIELDS --host ADDR` prints RTDE samples of the given fields;
 //! `ur dashboard CMD --host ADDR` sends one Dashboard command and prints the reply.
 
-#![allow(clippy::disallowed_types, clippy::disallowed_methods)] // sockets and clocks: see clippy.toml
-
 use std::net::{IpAddr, SocketAddr};
 use std::time::Duration;
 

@@ -14,7 +14,7 @@ if ! "$venv/bin/python" -c "import rtde_control, rtde_receive" 2>/dev/null; then
     "$venv/bin/pip" install --quiet --disable-pip-version-check "ur-rtde==1.6.5"
 fi
 
-cargo build --quiet --release --manifest-path "$root/Cargo.toml" -p robot-ur5e --bin ur-emulator \
+cargo build --quiet --release --manifest-path "$root/Cargo.toml" -p ur-tools --bin ur-emulator \
     -p experiments --bin experiments
 # run_pass ADDR VERSION SCRIPT ARGS...: the emulator on ADDR claiming VERSION, then the venv's
 # Python on SCRIPT ARGS, with the emulated cell's files in the folder $EMULATOR_CELL.

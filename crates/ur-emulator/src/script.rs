@@ -1,5 +1,5 @@
 //! The emulator's script ports (primary 30001, secondary 30002, real-time 30003), the
-//! controller side of [`crate::script`]: URScript lines split into programs, compiled (or
+//! controller side of [`robot_ur5e::script`]: URScript lines split into programs, compiled (or
 //! refused with a runtime exception) and recognised by name.
 
 use std::io::{self, BufRead, BufReader, Write};
@@ -59,7 +59,7 @@ pub fn recognise_program(text: &str) -> Program {
             .unwrap_or(0);
         return Program::RtdeControl { offset };
     }
-    if let Some(p) = crate::control::parse_control_script(text) {
+    if let Some(p) = robot_ur5e::control::parse_control_script(text) {
         return Program::FingerCart(p);
     }
     let name = first
@@ -96,8 +96,8 @@ pub fn compile_error(text: &str) -> Option<(i32, i32, String)> {
         }
     }
     let first = text.lines().map(str::trim).find(|l| !l.is_empty()).unwrap_or("");
-    if first == format!("def {}():", crate::control::PROGRAM_NAME)
-        && crate::control::parse_control_script(text).is_none()
+    if first == format!("def {}():", robot_ur5e::control::PROGRAM_NAME)
+        && robot_ur5e::control::parse_control_script(text).is_none()
     {
         return Some((1, 1, "finger_cart: a parameter does not compile".to_owned()));
     }
@@ -151,7 +151,7 @@ fn launch(h: &EmulatorHandle, text: &str, reply: &mut TcpStream) {
     if let Some((line, column, message)) = forced.or_else(|| compile_error(text)) {
         tracing::warn!(target: "emulator", "program refused: {message}");
         let t_us = h.with_world(|w| (w.time_s * 1e6) as u64);
-        let _ = reply.write_all(&crate::script::runtime_exception_package(t_us, line, column, &message));
+        let _ = reply.write_all(&robot_ur5e::script::runtime_exception_package(t_us, line, column, &message));
         return;
     }
     let first = text.lines().map(str::trim).find(|l| !l.is_empty()).unwrap_or("");

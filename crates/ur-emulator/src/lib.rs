@@ -1,12 +1,14 @@
 //! A UR controller emulator on loopback: RTDE (30004), Dashboard (29999), the script ports
 //! (30001–30003) and the authors' finger bridge (UDP), all served from one [`World`].
 //!
-//! It is faithful where clients can tell: the same codec as the driver, UR's exact field
-//! types, input recipe ids counted from 1 per connection, `NOT_FOUND` and `IN_USE` answers,
-//! input ownership released on disconnect, inputs applied with and without START, outputs
-//! streamed at the requested rate (at most 500 Hz, 125 Hz for a 3.x version), a plausible
-//! `timestamp`, several clients at once. Programs are recognised by name and emulated:
-//! ur_rtde's `rtde_control` script (its register protocol) and ours ([`crate::control`]).
+//! It is faithful where clients can tell: the same codec as the driver (`robot-ur5e`), UR's
+//! exact field types, input recipe ids counted from 1 per connection, `NOT_FOUND` and `IN_USE`
+//! answers, input ownership released on disconnect, inputs applied with and without START,
+//! outputs streamed at the requested rate (at most 500 Hz, 125 Hz for a 3.x version), a
+//! plausible `timestamp`, several clients at once. Programs are recognised by name and
+//! emulated: ur_rtde's `rtde_control` script (its register protocol) and ours
+//! ([`robot_ur5e::control`]). The world's table plays `finger-sim`'s rules: the finger on the
+//! tip, two bumps that move as the simulator's `transition` moves them.
 //! Faults are switched on through [`EmulatorHandle`] (tests) or the Dashboard's `emulator`
 //! commands (the CLI), which a real controller would not understand.
 //! Every program run is recorded with the command words it received ([`ProgramRun`], the
@@ -17,6 +19,13 @@
 //! It is an unauthenticated fake controller, so it binds loopback addresses only
 //! ([`EmulatorError::NotLoopback`]) and serves at most [`MAX_CONNECTIONS`] connections per
 //! port at a time.
+//!
+//! This crate is the controller side only and has no command line: the `ur-emulator`
+//! binary that serves it on an address is in `ur-tools`. A user of the driver alone does not
+//! compile it. [`EmulatorHandle`] is a [`robot_ur5e::env::Scene`] (the emulated table) and
+//! [`EmulatorFinger`] a [`robot_ur5e::finger::Finger`], so a `RobotEnv` runs on it in process.
+
+#![warn(clippy::unwrap_used, clippy::expect_used)]
 
 mod dashboard;
 mod finger;
@@ -39,7 +48,9 @@ pub use world::{
     WatchdogAction, World, WorldConfig, ur_rtde_cmd,
 };
 
-use crate::codec::ControllerVersion;
+use finger_sim::BumpPair;
+use robot_ur5e::codec::ControllerVersion;
+use robot_ur5e::env::{Scene, SceneError};
 
 /// The most connections one port of the emulator serves at a time; more are closed at once.
 pub const MAX_CONNECTIONS: usize = 16;
@@ -123,11 +134,11 @@ impl EmulatorConfig {
 /// finger: TCP at the flange, 0.5 kg 5 cm out; the emulator's kinematics report the flange).
 pub fn cell_track(
     world: &WorldConfig,
-    limits: crate::safety::MotionLimits,
-) -> crate::control::ControlScriptConfig {
+    limits: robot_ur5e::track::MotionLimits,
+) -> robot_ur5e::track::ControlScriptConfig {
     let t = world.track;
-    let home = crate::kinematics::fk(&world.home_q).to_pose();
-    crate::control::ControlScriptConfig {
+    let home = robot_ur5e::kinematics::fk(&world.home_q).to_pose();
+    robot_ur5e::track::ControlScriptConfig {
         origin: [t.origin[0], t.origin[1], t.origin[2], home[3], home[4], home[5]],
         axis: t.axis,
         cell_m: t.cell_m,
@@ -135,7 +146,7 @@ pub fn cell_track(
         limits,
         register_offset: 24,
         watchdog_hz: 10.0,
-        tool: Some(crate::control::ToolConfig { tcp: [0.0; 6], payload_kg: 0.5, cog_m: [0.0, 0.0, 0.05] }),
+        tool: Some(robot_ur5e::track::ToolConfig { tcp: [0.0; 6], payload_kg: 0.5, cog_m: [0.0, 0.0, 0.05] }),
     }
 }
 
@@ -143,16 +154,16 @@ pub fn cell_track(
 /// workspace box 5 cm around the emulator's bump track (its world, never a track file), the
 /// emulator's fast limits as maxima (1 m/s, 50 m/s²), a 2 cm stopping distance, 0.05 rad of
 /// orientation and 5 mm of sideways tolerance.
-pub fn cell_safety(world: &WorldConfig) -> crate::safety::SafetyConfig {
+pub fn cell_safety(world: &WorldConfig) -> robot_ur5e::safety::SafetyConfig {
     let t = world.track;
     let a = t.origin;
     let b = t.cell_position(f64::from(finger_sim::CART_MAX));
-    crate::safety::SafetyConfig {
-        workspace: crate::safety::Workspace {
+    robot_ur5e::safety::SafetyConfig {
+        workspace: robot_ur5e::safety::Workspace {
             min: std::array::from_fn(|i| a[i].min(b[i]) - 0.05),
             max: std::array::from_fn(|i| a[i].max(b[i]) + 0.05),
         },
-        max: crate::safety::MotionLimits { speed: 1.0, accel: 50.0, stop_decel: 50.0 },
+        max: robot_ur5e::track::MotionLimits { speed: 1.0, accel: 50.0, stop_decel: 50.0 },
         max_stop_distance_m: 0.02,
         orientation_tolerance_rad: 0.05,
         lateral_tolerance_m: 0.005,
@@ -297,6 +308,18 @@ impl EmulatorHandle {
     /// Number of RTDE connections open.
     pub fn rtde_clients(&self) -> u64 {
         self.shared.rtde_clients.load(Ordering::SeqCst)
+    }
+}
+
+/// The emulated table as the robot environment's scene: the bumps are placed in the world,
+/// and read back from it.
+impl Scene for EmulatorHandle {
+    fn place(&mut self, bumps: BumpPair) -> Result<(), SceneError> {
+        self.place_bumps(bumps.left, bumps.right).map_err(SceneError::Refused)
+    }
+
+    fn bumps(&mut self) -> Result<BumpPair, SceneError> {
+        Ok(self.scene().state.bumps)
     }
 }
 

@@ -1,4 +1,4 @@
-//! The emulator's Dashboard server (29999), the controller side of [`crate::dashboard`]: one
+//! The emulator's Dashboard server (29999), the controller side of [`robot_ur5e::dashboard`]: one
 //! command per line, answered as a controller of the configured version would, plus the
 //! emulator's own `emulator ...` commands (scene, faults, the record of program runs).
 
@@ -7,8 +7,8 @@ use std::net::TcpStream;
 use std::time::Duration;
 
 use super::{EmulatorHandle, Faults, Program, World, lock, should_close};
-use crate::codec::ControllerVersion;
-use crate::fields::modes;
+use robot_ur5e::codec::ControllerVersion;
+use robot_ur5e::fields::modes;
 
 /// The Dashboard server's answer to one command line.
 pub fn dashboard_reply(h: &EmulatorHandle, line: &str) -> String {

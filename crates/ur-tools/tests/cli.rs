@@ -1,8 +1,6 @@
 //! The `ur` operator command line against the emulator: status, stream and dashboard, plus
 //! the emulator's scene through the Dashboard (`DashboardScene`).
 
-#![allow(clippy::disallowed_types, clippy::disallowed_methods)] // sockets and clocks: see clippy.toml
-
 mod common;
 
 use std::process::Command;
@@ -12,7 +10,7 @@ use finger_sim::BumpPair;
 use robot_ur5e::dashboard::DashboardClient;
 use robot_ur5e::env::{DashboardScene, Scene};
 
-fn ur(emu: &robot_ur5e::emulator::Emulator, args: &[&str]) -> (bool, String) {
+fn ur(emu: &ur_emulator::Emulator, args: &[&str]) -> (bool, String) {
     let a = emu.addrs();
     let out = Command::new(env!("CARGO_BIN_EXE_ur"))
         .args(args)

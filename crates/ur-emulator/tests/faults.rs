@@ -2,8 +2,6 @@
 //! error, reconnect works), a protective stop, a robot that is not running, and observations
 //! that cannot come from the Finger domain (reported, never rounded into one).
 
-#![allow(clippy::disallowed_types, clippy::disallowed_methods)] // sockets and clocks: see clippy.toml
-
 mod common;
 
 use std::time::{Duration, Instant};
@@ -12,9 +10,10 @@ use common::{FAST, emulator};
 use finger_sim::{Action, BumpPair, FingerObs, State, legal_pairs, transition};
 use rl_core::Env;
 use robot_ur5e::arm::{Arm, ArmError};
-use robot_ur5e::emulator::{EmulatorFinger, EmulatorHandle};
 use robot_ur5e::env::RobotEnvError;
-use robot_ur5e::safety::{MotionLimits, SafetyError};
+use robot_ur5e::safety::SafetyError;
+use robot_ur5e::track::MotionLimits;
+use ur_emulator::{EmulatorFinger, EmulatorHandle};
 
 /// Slow enough that a one-cell move lasts about a second.
 const SLOW: MotionLimits = MotionLimits { speed: 0.02, accel: 0.1, stop_decel: 5.0 };

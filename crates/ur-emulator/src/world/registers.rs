@@ -2,8 +2,8 @@
 //! registers, and every output field with UR's type.
 
 use super::World;
-use crate::codec::{DataType, Value};
-use crate::fields::{self, modes};
+use robot_ur5e::codec::{DataType, Value};
+use robot_ur5e::fields::{self, modes};
 
 impl World {
     /// Claims input fields for a connection; returns, per field, whether another owns it.

@@ -1,5 +1,5 @@
 //! The client's time from a data package received to the next input written, at 500 Hz on
-//! loopback: `cargo run --release -p robot-ur5e --example rtde_latency [-- SECONDS [OUT.md]]`.
+//! loopback: `cargo run --release -p ur-tools --example rtde_latency [-- SECONDS [OUT.md]]`.
 //!
 //! An emulator runs in process on 127.0.0.1; the client streams the arm driver's output
 //! recipe at 500 Hz and answers every sample with an input package (the command registers,
@@ -7,14 +7,12 @@
 //! sample to the return of the write of the answer. Percentiles are printed and, with a
 //! second argument, written as a Markdown report.
 
-#![allow(clippy::disallowed_types, clippy::disallowed_methods)] // sockets and clocks: see clippy.toml
-
 use std::time::{Duration, Instant};
 
 use robot_ur5e::client::{ClientConfig, RtdeClient};
 use robot_ur5e::codec::Value;
-use robot_ur5e::emulator::{Emulator, EmulatorConfig};
 use robot_ur5e::session::SessionConfig;
+use ur_emulator::{Emulator, EmulatorConfig};
 
 fn percentile(sorted: &[u64], p: f64) -> u64 {
     let i = ((sorted.len() as f64 - 1.0) * p).round() as usize;
@@ -81,7 +79,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let load = std::fs::read_to_string("/proc/loadavg").unwrap_or_default();
         let md = format!(
             "# RTDE client latency at 500 Hz on loopback\n\n\
-             Measured with `cargo run --release -p robot-ur5e --example rtde_latency -- {seconds} {path}`.\n\
+             Measured with `cargo run --release -p ur-tools --example rtde_latency -- {seconds} {path}`.\n\
              The emulator ran in the same process on 127.0.0.1; the client streamed the arm driver's output recipe (8 fields) at 500 Hz and answered every sample with a 4-register input package, as `UrArm` does during a move.\n\
              Latency is from the return of the read that completed a sample to the return of the write of the answer.\n\
              Load average when measured: `{}`.\n\n\

@@ -7,11 +7,11 @@ use std::time::Duration;
 
 use finger_sim::{Action, FingerObs, Theta};
 use robot_ur5e::arm::{UrArm, UrArmConfig};
-use robot_ur5e::control::ControlScriptConfig;
-use robot_ur5e::emulator::{Emulator, EmulatorConfig, EmulatorHandle, cell_safety};
 use robot_ur5e::env::{RobotEnv, RobotEnvConfig};
 use robot_ur5e::finger::Finger;
-use robot_ur5e::safety::{MotionLimits, SafetyEnvelope};
+use robot_ur5e::safety::SafetyEnvelope;
+use robot_ur5e::track::{ControlScriptConfig, MotionLimits};
+use ur_emulator::{Emulator, EmulatorConfig, EmulatorHandle, cell_safety};
 
 /// An emulator on 127.0.0.1 with every port picked by the OS, unlocking allowed at once.
 pub fn emulator() -> Emulator {

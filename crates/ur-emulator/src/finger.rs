@@ -1,4 +1,4 @@
-//! The emulator's finger: the authors' UDP bridge (the server side of [`crate::finger`]'s
+//! The emulator's finger: the authors' UDP bridge (the server side of [`robot_ur5e::finger`]'s
 //! bridge client) and [`EmulatorFinger`], the same finger reached in process.
 
 use std::net::UdpSocket;
@@ -6,7 +6,7 @@ use std::sync::atomic::Ordering;
 use std::time::Duration;
 
 use super::EmulatorHandle;
-use crate::finger::{Finger, FingerError};
+use robot_ur5e::finger::{Finger, FingerError};
 
 /// The emulator's finger, reached in process rather than over UDP.
 #[derive(Clone, Debug)]

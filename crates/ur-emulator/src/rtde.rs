@@ -1,4 +1,4 @@
-//! The emulator's RTDE server (30004), the controller side of [`crate::client`]: recipes
+//! The emulator's RTDE server (30004), the controller side of [`robot_ur5e::client`]: recipes
 //! set up per connection, inputs written into the [`World`], outputs sampled by the control
 //! cycle on the controller's 2 ms grid and written by one streamer thread per connection.
 
@@ -9,8 +9,8 @@ use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::Duration;
 
 use super::{EmulatorHandle, World, should_close};
-use crate::codec::{self, Context, DataType, Package, ProtocolVersion, TextMessage, TypeAnswer};
-use crate::fields;
+use robot_ur5e::codec::{self, Context, DataType, Package, ProtocolVersion, TextMessage, TypeAnswer};
+use robot_ur5e::fields;
 
 #[derive(Debug)]
 struct OutRecipe {

@@ -2,8 +2,6 @@
 //! field name, input ownership, inputs without START, the Dashboard, the finger bridge, and
 //! the robot environment playing the same episodes as `finger-sim`.
 
-#![allow(clippy::disallowed_types, clippy::disallowed_methods)] // sockets and clocks: see clippy.toml
-
 mod common;
 
 use std::io::{Read, Write};
@@ -16,10 +14,10 @@ use rl_core::Env;
 use robot_ur5e::client::{ClientConfig, ClientError, RtdeClient, exchange};
 use robot_ur5e::codec::{self, Context, ControllerVersion, Package, ProtocolVersion, TypeAnswer, Value};
 use robot_ur5e::dashboard::DashboardClient;
-use robot_ur5e::emulator::{Emulator, EmulatorConfig, EmulatorFinger};
 use robot_ur5e::finger::{Finger, UdpFinger};
 use robot_ur5e::kinematics::fk;
 use robot_ur5e::session::{SessionConfig, SessionError};
+use ur_emulator::{Emulator, EmulatorConfig, EmulatorFinger};
 
 const RECEIVE: [&str; 5] = ["timestamp", "actual_q", "actual_TCP_pose", "robot_mode", "safety_mode"];
 

@@ -1,12 +1,12 @@
-//! The interpreter of our control script (`finger_cart`, see [`crate::control`]): one cell
+//! The interpreter of our control script (`finger_cart`, see [`robot_ur5e::control`]): one cell
 //! move or stop at a time over its registers.
 
 use super::{Motion, Running, World};
-use crate::control::ControlScriptConfig;
-use crate::kinematics::Frame;
+use robot_ur5e::kinematics::Frame;
+use robot_ur5e::track::ControlScriptConfig;
 
 impl World {
-    /// Our control script (see [`crate::control`]): registers `o..o+4`.
+    /// Our control script (see [`robot_ur5e::control`]): registers `o..o+4`.
     pub(super) fn run_finger_cart(&mut self, p: &ControlScriptConfig, r: Running) {
         let o = p.register_offset;
         let a_stop = p.limits.stop_decel;
@@ -19,17 +19,17 @@ impl World {
                 self.set_out_int(o, 1);
                 self.set_busy(false, r.last_cmd);
             }
-            if cmd == crate::control::CMD_STOP {
+            if cmd == robot_ur5e::control::CMD_STOP {
                 self.motion = Motion::Stop { decel: a_stop };
             }
             return;
         }
         match cmd {
-            crate::control::CMD_QUIT => self.end_program("quit command"),
-            crate::control::CMD_MOVE if seq != done_seq => {
+            robot_ur5e::control::CMD_QUIT => self.end_program("quit command"),
+            robot_ur5e::control::CMD_MOVE if seq != done_seq => {
                 let cell = self.in_int[o + 2];
                 if !(0..p.n_cells).contains(&cell) {
-                    self.set_out_int(o + 2, crate::control::ERR_BAD_CELL);
+                    self.set_out_int(o + 2, robot_ur5e::control::ERR_BAD_CELL);
                     self.set_out_int(o + 1, seq);
                     return;
                 }
@@ -42,7 +42,7 @@ impl World {
                 self.start_linear(Frame::from_pose(target), p.limits.speed, p.limits.accel);
                 self.set_busy(true, seq);
             }
-            crate::control::CMD_STOP if seq != done_seq => {
+            robot_ur5e::control::CMD_STOP if seq != done_seq => {
                 self.motion = Motion::Stop { decel: a_stop };
                 self.set_out_int(o + 1, seq);
             }

@@ -27,9 +27,9 @@ use finger_sim::{BumpPair, State, Theta};
 use rand_pcg::Pcg64;
 use rl_core::seed;
 
-use crate::control::ControlScriptConfig;
-use crate::fields::modes;
-use crate::kinematics::{Frame, fk};
+use robot_ur5e::fields::modes;
+use robot_ur5e::kinematics::{Frame, fk};
+use robot_ur5e::track::ControlScriptConfig;
 
 pub use rtde_control::ur_rtde_cmd;
 
@@ -184,7 +184,7 @@ pub enum Program {
         /// Register offset.
         offset: usize,
     },
-    /// Our control script, with the parameters [`crate::control::parse_control_script`]
+    /// Our control script, with the parameters [`robot_ur5e::control::parse_control_script`]
     /// read out of its text.
     FingerCart(ControlScriptConfig),
     /// Any other program: it is accepted and ends at once.
@@ -396,7 +396,7 @@ impl World {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::fields;
+    use robot_ur5e::fields;
 
     #[test]
     fn every_output_value_has_urs_type() {
@@ -467,7 +467,7 @@ mod tests {
 
     #[test]
     fn program_runs_record_the_inputs_each_program_received() {
-        use crate::codec::Value;
+        use robot_ur5e::codec::Value;
         let mut w = World::new(WorldConfig::default());
         let pose = w.tcp_pose();
         w.start_program(Program::RtdeControl { offset: 24 }).unwrap();

@@ -2,7 +2,7 @@
 //! stops, and their integration over one control cycle.
 
 use super::{Motion, World};
-use crate::kinematics::{Frame, fk, ik};
+use robot_ur5e::kinematics::{Frame, fk, ik};
 
 impl World {
     /// Joint values.
@@ -179,7 +179,7 @@ impl World {
     fn apply_twist(&mut self, dt: f64) {
         let t = self.twist;
         let pos = std::array::from_fn(|i| self.tcp.pos[i] + t[i] * dt);
-        let drot = crate::kinematics::rotvec_to_mat([t[3] * dt, t[4] * dt, t[5] * dt]);
+        let drot = robot_ur5e::kinematics::rotvec_to_mat([t[3] * dt, t[4] * dt, t[5] * dt]);
         let rot = std::array::from_fn(|i| {
             std::array::from_fn(|j| (0..3).map(|k| drot[i][k] * self.tcp.rot[k][j]).sum())
         });

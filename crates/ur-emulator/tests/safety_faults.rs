@@ -8,8 +8,6 @@
 //! Each test prints one `FAULT` line with what it measured; docs/results/robot-faults.md is
 //! the table of those lines.
 
-#![allow(clippy::disallowed_types, clippy::disallowed_methods)] // sockets and clocks: see clippy.toml
-
 mod common;
 
 use std::net::{IpAddr, Ipv4Addr};
@@ -21,14 +19,15 @@ use rl_core::Env;
 use robot_ur5e::arm::{ArmError, STALE_SAMPLES};
 use robot_ur5e::client::{ClientConfig, ClientError, RtdeClient};
 use robot_ur5e::dashboard::DashboardClient;
-use robot_ur5e::emulator::{
-    Emulator, EmulatorConfig, EmulatorError, EmulatorFinger, EmulatorHandle, MAX_CONNECTIONS, Program,
-};
 use robot_ur5e::env::{RobotEnv, RobotEnvConfig, RobotEnvError, Scene, SceneError};
 use robot_ur5e::finger::{Finger, FingerError, UdpFinger, UdpFingerConfig};
 use robot_ur5e::kinematics::{Frame, mat_to_rotvec, rotvec_to_mat};
-use robot_ur5e::safety::{MotionLimits, SafetyError};
+use robot_ur5e::safety::SafetyError;
 use robot_ur5e::session::{SessionConfig, SessionError};
+use robot_ur5e::track::MotionLimits;
+use ur_emulator::{
+    Emulator, EmulatorConfig, EmulatorError, EmulatorFinger, EmulatorHandle, MAX_CONNECTIONS, Program,
+};
 
 /// Slow enough that a one-cell move lasts about a second.
 const SLOW: MotionLimits = MotionLimits { speed: 0.02, accel: 0.1, stop_decel: 5.0 };

@@ -2,7 +2,7 @@
 //! unlocking, and the status bits RTDE reports for them.
 
 use super::World;
-use crate::fields::modes;
+use robot_ur5e::fields::modes;
 
 impl World {
     /// Whether the arm may move.

@@ -5,7 +5,7 @@ use super::{
     MAX_RECORDED_COMMANDS, MAX_RECORDED_RUNS, Motion, Program, ProgramRun, Running, Watchdog, WatchdogAction,
     World,
 };
-use crate::fields::modes;
+use robot_ur5e::fields::modes;
 
 impl World {
     /// Whether a program runs.
@@ -59,8 +59,8 @@ impl World {
             let seq = self.in_int[o + 1];
             self.set_out_int(o + 1, seq);
             self.set_out_int(o + 2, 0);
-            self.set_out_int(o + 3, crate::control::program_id(p));
-            self.set_out_int(o, crate::control::STATE_READY);
+            self.set_out_int(o + 3, robot_ur5e::control::program_id(p));
+            self.set_out_int(o, robot_ur5e::control::STATE_READY);
         }
         self.paused = false;
         self.program_starts += 1;

@@ -2,7 +2,7 @@
 //! words it executes ([`ur_rtde_cmd`]).
 
 use super::{Motion, Running, WatchdogAction, World};
-use crate::kinematics::{Frame, fk, ik};
+use robot_ur5e::kinematics::{Frame, fk, ik};
 
 /// The command words of ur_rtde's control script that the emulator executes (its register
 /// protocol, `input_int_register_<o>`).
