@@ -7,7 +7,10 @@
 //! `exp_avg`, …), with the parameters' PyTorch shapes, so the file opens in any safetensors
 //! reader. The manifest sits in the header's `__metadata__` with a format tag; a file
 //! without our tag, a truncated one or one with a tensor of the wrong shape is a typed
-//! [`AgentsError`], never a panic.
+//! [`AgentsError`], never a panic. The header also holds a digest of every tensor's bytes
+//! (64-bit FNV-1a), so that a file whose data was damaged after it was written (a flipped
+//! bit, a block of zeros) is refused, naming the tensor, instead of loading wrong weights; a
+//! file without digests (written before they were added) is read unchecked.
 
 use std::borrow::Cow;
 use std::collections::{BTreeMap, HashMap};
@@ -32,6 +35,17 @@ const META_KEY: &str = "agents";
 struct Header {
     format: String,
     manifest: Manifest,
+    /// [`digest`] of each tensor's bytes, by name.
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    digests: BTreeMap<String, String>,
+}
+
+/// 64-bit FNV-1a of `bytes`, in hex: enough to catch damage, not meant to resist an attacker.
+fn digest(bytes: &[u8]) -> String {
+    let h = bytes
+        .iter()
+        .fold(0xcbf2_9ce4_8422_2325_u64, |h, &b| (h ^ u64::from(b)).wrapping_mul(0x0000_0100_0000_01b3));
+    format!("{h:016x}")
 }
 
 /// Just the format tag of a [`Header`].
@@ -243,7 +257,8 @@ impl Checkpoint {
     /// tensors are sorted by name, and the header metadata is a single key (safetensors writes
     /// its metadata map in hash order, so two keys could come out in either order).
     pub fn to_bytes(&self) -> Result<Vec<u8>> {
-        let header = Header { format: FORMAT.to_string(), manifest: self.manifest.clone() };
+        let digests = self.tensors.iter().map(|(k, v)| (k.clone(), digest(&v.bytes))).collect();
+        let header = Header { format: FORMAT.to_string(), manifest: self.manifest.clone(), digests };
         let meta = HashMap::from([(META_KEY.to_string(), serde_json::to_string(&header)?)]);
         safetensors::serialize(self.tensors.iter().map(|(k, v)| (k.as_str(), v)), Some(meta))
             .map_err(|e| AgentsError::NotACheckpoint { reason: e.to_string() })
@@ -266,7 +281,11 @@ impl Checkpoint {
             return Err(AgentsError::ForeignCheckpoint { found: Some(tag.format), expected: FORMAT });
         }
         let header: Header = serde_json::from_str(text)?;
-        let manifest = header.manifest;
+        if let Some(missing) = header.digests.keys().find(|k| st.tensor(k).is_err()) {
+            return Err(AgentsError::NotACheckpoint {
+                reason: format!("tensor {missing} is in the digests but not in the file"),
+            });
+        }
         let mut tensors = BTreeMap::new();
         for (name, view) in st.iter() {
             if view.dtype() != Dtype::F32 {
@@ -276,11 +295,21 @@ impl Checkpoint {
                     found: format!("{:?}", view.dtype()),
                 });
             }
+            if let Some(expected) = header.digests.get(name) {
+                let found = digest(view.data());
+                if &found != expected {
+                    return Err(AgentsError::DamagedTensor {
+                        name: name.to_string(),
+                        expected: expected.clone(),
+                        found,
+                    });
+                }
+            }
             tensors.insert(
                 name.to_string(),
                 Entry { shape: view.shape().to_vec(), bytes: view.data().to_vec() },
             );
         }
-        Ok(Self { manifest, tensors })
+        Ok(Self { manifest: header.manifest, tensors })
     }
 }

@@ -17,6 +17,16 @@ pub enum AgentsError {
         /// What the safetensors reader or our header check reported.
         reason: String,
     },
+    /// A tensor's bytes do not match the digest written with them: the file was damaged.
+    #[error("tensor {name} is damaged: its bytes have digest {found}, the checkpoint recorded {expected}")]
+    DamagedTensor {
+        /// The tensor's name.
+        name: String,
+        /// The digest in the header.
+        expected: String,
+        /// The digest of the bytes in the file.
+        found: String,
+    },
     /// The checkpoint was written by something else (its format tag is not ours).
     #[error("checkpoint format {found:?} is not {expected:?}")]
     ForeignCheckpoint {

@@ -71,6 +71,24 @@ fn every_truncation_is_an_error() {
 }
 
 #[test]
+fn a_damaged_weight_is_refused_naming_its_tensor() {
+    let good = good_bytes();
+    // The last bytes of the file are tensor data (the header comes first).
+    for back in [1, 5, 17] {
+        let mut bytes = good.clone();
+        let i = bytes.len() - back;
+        bytes[i] ^= 0x40;
+        match Checkpoint::from_bytes(&bytes) {
+            Err(e @ AgentsError::DamagedTensor { .. }) => {
+                let msg = e.to_string();
+                assert!(msg.starts_with("tensor ") && msg.contains(" is damaged"), "{msg}");
+            }
+            other => panic!("byte {i} flipped: {other:?}"),
+        }
+    }
+}
+
+#[test]
 fn foreign_and_mismatched_files_are_named_errors() {
     // A valid safetensors file that is not ours (no format tag).
     let data = [0u8; 8];
@@ -133,7 +151,8 @@ proptest! {
         let mut bytes = good_bytes();
         let i = pos % bytes.len();
         bytes[i] = byte;
-        // Either an error or a checkpoint (a flipped weight byte is still a valid file).
+        // Either an error or a checkpoint (a changed digit in the JSON header can still be a
+        // valid file; a changed weight byte is refused, as the test above shows).
         let _ = Checkpoint::from_bytes(&bytes);
         let _ = Checkpoint::from_bytes(&junk);
         let mut tail = good_bytes();
