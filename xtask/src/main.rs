@@ -6,6 +6,11 @@
 mod bench;
 mod bench_gate;
 mod check;
+// The one writer of files that survive a kill, shared with `experiments` as source (xtask
+// runs that crate as a process and does not depend on it); xtask uses only part of it.
+#[allow(dead_code)]
+#[path = "../../crates/experiments/src/durable.rs"]
+mod durable;
 mod golden;
 mod reproduce;
 #[cfg(test)]

@@ -26,7 +26,7 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, Result, bail, ensure};
 use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
 
-use crate::root;
+use crate::{durable, root};
 
 /// A row of Fig. 2 as the `experiments` registry lists it: the row (`configs/<mode>/<row>.json`
 /// is its config, `runs/<row>__seed<k>` its runs), the `experiments train --agent` that trains
@@ -559,48 +559,119 @@ pub fn run(args: &ReproduceArgs) -> Result<()> {
     Ok(())
 }
 
-fn copy_dir(from: &Path, to: &Path) -> Result<()> {
-    std::fs::create_dir_all(to)?;
-    for e in std::fs::read_dir(from)? {
-        let e = e?;
-        let target = to.join(e.file_name());
-        if e.file_type()?.is_dir() {
-            copy_dir(&e.path(), &target)?;
-        } else {
-            std::fs::copy(e.path(), &target)?;
-        }
-    }
-    Ok(())
+/// One run directory of a shard (or of the output, merged before), with its manifest.
+#[derive(Clone)]
+struct Found {
+    dir: PathBuf,
+    manifest_path: PathBuf,
+    manifest: serde_json::Map<String, serde_json::Value>,
 }
 
-pub fn merge(args: &MergeArgs) -> Result<()> {
-    let runs_out = args.out.join("runs");
-    std::fs::create_dir_all(&runs_out)?;
-    let mut seen: BTreeMap<String, PathBuf> = BTreeMap::new();
-    for d in &args.dirs {
-        let runs = d.join("runs");
-        for e in std::fs::read_dir(&runs).with_context(|| format!("reading {}", runs.display()))? {
-            let path = e?.path();
-            if !path.join("manifest.json").is_file() || is_stale(&path) {
-                continue;
-            }
-            let name = path.file_name().and_then(|n| n.to_str()).unwrap_or_default().to_string();
-            if let Some(first) = seen.get(&name) {
-                let a = std::fs::read(first.join("manifest.json"))?;
-                let b = std::fs::read(path.join("manifest.json"))?;
-                ensure!(
-                    a == b,
-                    "{name} is in two shards with different results: {} and {}",
-                    first.display(),
-                    path.display()
-                );
-                continue;
-            }
-            copy_dir(&path, &runs_out.join(&name))?;
-            seen.insert(name, path);
-        }
+impl Found {
+    fn read(dir: &Path) -> Result<Found> {
+        let manifest_path = dir.join("manifest.json");
+        let text = std::fs::read_to_string(&manifest_path).with_context(|| {
+            format!("reading {} (every run directory of a shard needs one)", manifest_path.display())
+        })?;
+        let manifest =
+            serde_json::from_str(&text).with_context(|| format!("parsing {}", manifest_path.display()))?;
+        Ok(Found { dir: dir.to_path_buf(), manifest_path, manifest })
     }
-    println!("gathered {} runs into {}", seen.len(), runs_out.display());
+
+    fn field(&self, name: &str) -> String {
+        self.manifest.get(name).map_or_else(|| "absent".to_string(), |v| v.to_string())
+    }
+
+    /// The top-level fields of the two manifests that differ, in order.
+    fn differing(&self, other: &Found) -> Vec<String> {
+        let keys: std::collections::BTreeSet<&String> =
+            self.manifest.keys().chain(other.manifest.keys()).collect();
+        keys.into_iter().filter(|k| self.manifest.get(*k) != other.manifest.get(*k)).cloned().collect()
+    }
+}
+
+/// The row of a run directory named `<row>__seed<k>`.
+fn row_of(name: &str) -> &str {
+    name.rsplit_once("__seed").map_or(name, |(row, _)| row)
+}
+
+/// Checks the runs a merge would gather, before anything is copied: a run in two places has
+/// the same manifest in both, and the runs of one row share one config (`config_hash`).
+/// Returns the runs to copy (those not in the output already), by name.
+fn plan_merge(existing: Vec<Found>, shards: Vec<Found>) -> Result<Vec<(String, Found)>> {
+    let name = |f: &Found| f.dir.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let mut seen: BTreeMap<String, Found> = BTreeMap::new();
+    let mut to_copy = Vec::new();
+    for (is_new, f) in existing.into_iter().map(|f| (false, f)).chain(shards.into_iter().map(|f| (true, f))) {
+        let n = name(&f);
+        if let Some(first) = seen.get(&n) {
+            let diff = first.differing(&f);
+            ensure!(
+                diff.is_empty(),
+                "{n} is in two places with different manifests: {} and {} differ in the field{} {}",
+                first.manifest_path.display(),
+                f.manifest_path.display(),
+                if diff.len() == 1 { "" } else { "s" },
+                diff.join(", ")
+            );
+            continue;
+        }
+        if let Some(other) = seen.values().find(|o| row_of(&name(o)) == row_of(&n)) {
+            ensure!(
+                other.field("config_hash") == f.field("config_hash"),
+                "the runs of {} come from different configs: {} has the field config_hash {} and {} has {}",
+                row_of(&n),
+                other.manifest_path.display(),
+                other.field("config_hash"),
+                f.manifest_path.display(),
+                f.field("config_hash")
+            );
+        }
+        if is_new {
+            to_copy.push((n.clone(), f.clone()));
+        }
+        seen.insert(n, f);
+    }
+    Ok(to_copy)
+}
+
+/// The run directories under `runs`, stale ones left out, each with its manifest.
+fn runs_in(runs: &Path) -> Result<Vec<Found>> {
+    let mut dirs: Vec<PathBuf> = std::fs::read_dir(runs)
+        .with_context(|| format!("reading {}", runs.display()))?
+        .map(|e| e.map(|e| e.path()))
+        .collect::<std::io::Result<_>>()
+        .with_context(|| format!("reading {}", runs.display()))?;
+    dirs.retain(|p| p.is_dir() && !is_stale(p));
+    dirs.sort();
+    dirs.iter().map(|d| Found::read(d)).collect()
+}
+
+/// Gathers the runs of the shards `dirs` into `out/runs`: every shard's runs are read and
+/// checked against each other and against the runs already in the output before the first is
+/// copied, so that a refused merge changes nothing; each run is then copied whole or not at
+/// all ([`durable::copy_dir`]). Returns how many runs were copied.
+fn gather(dirs: &[PathBuf], out: &Path) -> Result<usize> {
+    let runs_out = out.join("runs");
+    let existing = if runs_out.is_dir() { runs_in(&runs_out)? } else { Vec::new() };
+    let mut shards = Vec::new();
+    for d in dirs {
+        shards.extend(runs_in(&d.join("runs"))?);
+    }
+    let to_copy = plan_merge(existing, shards)?;
+    std::fs::create_dir_all(&runs_out).with_context(|| format!("creating {}", runs_out.display()))?;
+    let staging = out.join(".merge-staging");
+    for (name, f) in &to_copy {
+        durable::copy_dir(&f.dir, &runs_out.join(name), &staging)?;
+    }
+    let _ = std::fs::remove_dir(&staging);
+    Ok(to_copy.len())
+}
+
+/// `cargo xtask merge-results`: [`gather`], then the figures of the union.
+pub fn merge(args: &MergeArgs) -> Result<()> {
+    let n_copied = gather(&args.dirs, &args.out)?;
+    println!("copied {n_copied} runs into {}", args.out.join("runs").display());
     let exe = build_experiments()?;
     let sources: Vec<String> = args.dirs.iter().map(|d| format!("`{}`", d.display())).collect();
     build_domain_figures(
@@ -627,6 +698,55 @@ mod tests {
         assert_eq!(rows[0].expert, None);
         assert!(parse_rows(br#"{"rows": []}"#).is_err());
         assert!(parse_rows(b"not json").is_err());
+    }
+
+    fn shard_run(root: &Path, shard: &str, name: &str, config_hash: &str) -> PathBuf {
+        let dir = root.join(shard).join("runs").join(name);
+        std::fs::create_dir_all(&dir).unwrap();
+        let m =
+            format!(r#"{{"agent": "a", "seed": 0, "config_hash": "{config_hash}", "status": "complete"}}"#);
+        std::fs::write(dir.join("manifest.json"), m).unwrap();
+        std::fs::write(dir.join("curve.csv"), "env_steps\n").unwrap();
+        dir
+    }
+
+    fn merge_of(root: &Path, shards: &[&str]) -> Result<usize> {
+        gather(&shards.iter().map(|s| root.join(s)).collect::<Vec<_>>(), &root.join("out"))
+    }
+
+    #[test]
+    fn a_merge_of_runs_from_different_configs_is_refused_naming_the_files_and_the_field() {
+        let root = std::env::temp_dir().join(format!("xtask-merge-test-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&root);
+        shard_run(&root, "s1", "drqn__seed0", "aaaa");
+        shard_run(&root, "s2", "drqn__seed1", "bbbb");
+        let err = format!("{:#}", merge_of(&root, &["s1", "s2"]).unwrap_err());
+        assert!(
+            err.contains("s1/runs/drqn__seed0/manifest.json has the field config_hash \"aaaa\"")
+                && err.contains("s2/runs/drqn__seed1/manifest.json has \"bbbb\""),
+            "{err}"
+        );
+        assert!(!root.join("out").exists(), "a refused merge wrote {}", root.join("out").display());
+        // The same run in two shards with different manifests: the differing field is named.
+        shard_run(&root, "s3", "drqn__seed0", "cccc");
+        let err = format!("{:#}", merge_of(&root, &["s1", "s3"]).unwrap_err());
+        assert!(
+            err.contains("differ in the field config_hash")
+                && err.contains("s3/runs/drqn__seed0/manifest.json"),
+            "{err}"
+        );
+        // A run directory without its manifest is named, not skipped.
+        std::fs::remove_file(root.join("s2/runs/drqn__seed1/manifest.json")).unwrap();
+        let err = format!("{:#}", merge_of(&root, &["s2"]).unwrap_err());
+        assert!(err.contains("s2/runs/drqn__seed1/manifest.json"), "{err}");
+        // A good merge, then a second one that disagrees with what the output holds already:
+        // refused, and the output is left as it was.
+        merge_of(&root, &["s1"]).unwrap();
+        let before = std::fs::read(root.join("out/runs/drqn__seed0/manifest.json")).unwrap();
+        let err = format!("{:#}", merge_of(&root, &["s3"]).unwrap_err());
+        assert!(err.contains("out/runs/drqn__seed0/manifest.json"), "{err}");
+        assert_eq!(std::fs::read(root.join("out/runs/drqn__seed0/manifest.json")).unwrap(), before);
+        std::fs::remove_dir_all(&root).unwrap();
     }
 
     #[test]

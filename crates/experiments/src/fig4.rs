@@ -25,9 +25,9 @@ use rl_core::Env;
 use serde::Serialize;
 use tracing::{info, warn};
 
+use crate::durable;
 use crate::experts::{ExpertInput, LoadedExpert};
 use crate::figures::{self, BeliefPanel};
-use crate::run::write_atomic;
 
 /// The shortest sweep that counts as a search.
 pub const MIN_SWEEP: usize = 4;
@@ -232,7 +232,7 @@ pub fn run(args: &Fig4Args) -> Result<()> {
         moments: names.to_vec(),
         success: ep.success,
     };
-    write_atomic(&args.out.join("fig4.json"), serde_json::to_string_pretty(&record)?.as_bytes())?;
+    durable::write(&args.out.join("fig4.json"), serde_json::to_string_pretty(&record)?.as_bytes())?;
     info!(episode = ep.index, sweep_end = end, contact, "fig4 written to {}", args.out.display());
     println!("fig4 (episode {} of seed {seed}) in {}", ep.index, args.out.display());
     Ok(())

@@ -9,6 +9,9 @@
 //!
 //! Text is rendered with the DejaVu Sans font shipped in `assets/`, so a fresh machine
 //! without system fonts draws the same PNG.
+//!
+//! Each file is drawn under a temporary name and renamed over the old one
+//! ([`durable::write_with`]), so that a kill while a figure is drawn leaves the previous figure.
 
 use std::path::Path;
 use std::sync::Once;
@@ -17,7 +20,7 @@ use anyhow::{Result, anyhow};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
-use crate::{registry, stats};
+use crate::{durable, registry, stats};
 
 static FONT: Once = Once::new();
 const FONT_BYTES: &[u8] = include_bytes!("../assets/DejaVuSans.ttf");
@@ -387,11 +390,12 @@ pub fn learning_curves(
 ) -> Result<()> {
     register_font();
     let size = (1400, 900);
-    let png = stem.with_extension("png");
-    draw_fig2(BitMapBackend::new(&png, size).into_drawing_area(), title, axis, agents, references)?;
-    let svg = stem.with_extension("svg");
-    draw_fig2(SVGBackend::new(&svg, size).into_drawing_area(), title, axis, agents, references)?;
-    Ok(())
+    durable::write_with(&stem.with_extension("png"), |png| {
+        draw_fig2(BitMapBackend::new(png, size).into_drawing_area(), title, axis, agents, references)
+    })?;
+    durable::write_with(&stem.with_extension("svg"), |svg| {
+        draw_fig2(SVGBackend::new(svg, size).into_drawing_area(), title, axis, agents, references)
+    })
 }
 
 /// One panel of Fig. 4.
@@ -541,11 +545,12 @@ pub fn fig4(stem: &Path, title: &str, panels: &[BeliefPanel]) -> Result<()> {
     register_font();
     let cols = panels.len().clamp(1, 4) as u32;
     let size = (cols * 430 + 150, 520 * (panels.len() as u32).div_ceil(cols).max(1) + 90);
-    let png = stem.with_extension("png");
-    draw_fig4(BitMapBackend::new(&png, size).into_drawing_area(), title, panels)?;
-    let svg = stem.with_extension("svg");
-    draw_fig4(SVGBackend::new(&svg, size).into_drawing_area(), title, panels)?;
-    Ok(())
+    durable::write_with(&stem.with_extension("png"), |png| {
+        draw_fig4(BitMapBackend::new(png, size).into_drawing_area(), title, panels)
+    })?;
+    durable::write_with(&stem.with_extension("svg"), |svg| {
+        draw_fig4(SVGBackend::new(svg, size).into_drawing_area(), title, panels)
+    })
 }
 
 #[cfg(test)]

@@ -8,6 +8,7 @@
 pub mod baselines;
 pub mod curve;
 pub mod dagger;
+pub mod durable;
 pub mod experts;
 pub mod fig4;
 pub mod figures;

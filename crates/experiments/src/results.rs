@@ -106,13 +106,19 @@ pub(crate) fn load_runs(runs_dir: &Path) -> Result<Loaded> {
     let mut by_agent: BTreeMap<String, Vec<LoadedRun>> = BTreeMap::new();
     let mut incomplete = Vec::new();
     let mut dirs: Vec<PathBuf> = std::fs::read_dir(runs_dir)
-        .with_context(|| format!("reading {}", runs_dir.display()))?
+        .with_context(|| format!("reading the runs directory {}", runs_dir.display()))?
         .flatten()
         .map(|e| e.path())
-        .filter(|p| p.join("manifest.json").is_file() && !is_stale(p))
+        .filter(|p| p.is_dir() && !is_stale(p))
         .collect();
     dirs.sort();
     for dir in dirs {
+        // A directory without a manifest is a run that never started or lost its manifest:
+        // listed, so that a table never silently lacks a seed.
+        if !dir.join("manifest.json").is_file() {
+            incomplete.push(format!("{} (no manifest.json)", dir.display()));
+            continue;
+        }
         let run = RunDir::open(&dir)?;
         let manifest = run.manifest()?;
         if manifest.status != Status::Complete || manifest.final_eval.is_none() {
@@ -287,16 +293,21 @@ pub fn curves(runs_dir: &Path) -> Result<(Vec<AgentCurves>, Vec<Reference>)> {
 }
 
 /// Writes `fig2.{png,svg}`, `results.json` and `results.md` into `out_dir`.
+///
+/// Every run is read before the first file is written, so that a run that does not read (a
+/// missing or damaged file) leaves the previous output as it was. Each file is then replaced
+/// whole ([`crate::durable`]): a kill leaves every file either as it was or as it is now, never
+/// half of one (the four files are four renames, so a kill between two can leave an old
+/// `results.md` beside a new `results.json`, both whole).
 pub fn write_all(runs_dir: &Path, out_dir: &Path, preamble: &str) -> Result<Results> {
-    std::fs::create_dir_all(out_dir)?;
     let (agents, refs) = curves(runs_dir)?;
-    figures::fig2(&out_dir.join("fig2"), &fig2_title(&agents), &agents, &refs)?;
     let results = collect(runs_dir)?;
-    crate::run::write_atomic(
-        &out_dir.join("results.json"),
-        serde_json::to_string_pretty(&results)?.as_bytes(),
-    )?;
-    crate::run::write_atomic(&out_dir.join("results.md"), markdown(&results, preamble).as_bytes())?;
+    let json = serde_json::to_string_pretty(&results)?;
+    let md = markdown(&results, preamble);
+    std::fs::create_dir_all(out_dir).with_context(|| format!("creating {}", out_dir.display()))?;
+    figures::fig2(&out_dir.join("fig2"), &fig2_title(&agents), &agents, &refs)?;
+    crate::durable::write(&out_dir.join("results.json"), json.as_bytes())?;
+    crate::durable::write(&out_dir.join("results.md"), md.as_bytes())?;
     Ok(results)
 }
 
@@ -363,6 +374,38 @@ mod tests {
         let md = std::fs::read_to_string(root.join("out/results.md")).unwrap();
         assert!(md.contains("| `dagger-pomdp` | 94.5% ± 6.4 | 90.0, 99.0 | 95.5% |"), "{md}");
         assert!(root.join("out/fig2.png").is_file() && root.join("out/fig2.svg").is_file());
+        // A run directory without a manifest is listed, not skipped in silence.
+        std::fs::create_dir_all(runs.join("drqn__seed1")).unwrap();
+        let results = collect(&runs).unwrap();
+        assert_eq!(results.incomplete.len(), 2);
+        assert!(
+            results.incomplete[1].ends_with("drqn__seed1 (no manifest.json)"),
+            "{:?}",
+            results.incomplete
+        );
+        std::fs::remove_dir_all(&root).unwrap();
+    }
+
+    #[test]
+    fn a_run_that_does_not_read_leaves_the_previous_output_as_it_was() {
+        let root = std::env::temp_dir().join(format!("results-keep-test-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&root);
+        let runs = root.join("runs");
+        std::fs::create_dir_all(&runs).unwrap();
+        fake_run(&runs, "pomdp-expert", 0, 1.0);
+        fake_run(&runs, "dagger-pomdp", 0, 0.9);
+        let out = root.join("out");
+        write_all(&runs, &out, "first").unwrap();
+        let files = ["fig2.png", "fig2.svg", "results.json", "results.md"];
+        let before: Vec<Vec<u8>> = files.iter().map(|f| std::fs::read(out.join(f)).unwrap()).collect();
+        fake_run(&runs, "dagger-pomdp", 1, 0.95);
+        std::fs::remove_file(runs.join("dagger-pomdp__seed1").join("curve.csv")).unwrap();
+        let err = format!("{:#}", write_all(&runs, &out, "second").unwrap_err());
+        assert!(err.contains("dagger-pomdp__seed1/curve.csv"), "{err}");
+        for (f, b) in files.iter().zip(&before) {
+            assert_eq!(&std::fs::read(out.join(f)).unwrap(), b, "{f} was rewritten");
+        }
+        assert_eq!(std::fs::read_dir(&out).unwrap().count(), files.len(), "a temporary file was left");
         std::fs::remove_dir_all(&root).unwrap();
     }
 }

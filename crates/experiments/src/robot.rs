@@ -51,9 +51,9 @@ use serde_json::{Value, json};
 use tracing::{info, warn};
 use ur_emulator::{Emulator, EmulatorConfig, WorldConfig, cell_safety, cell_track};
 
+use crate::durable;
 use crate::fig4::{self, Episode, Moment};
 use crate::policy::{self, ActMode, FingerPolicy};
-use crate::run::write_atomic;
 
 /// Motion limits by name.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
@@ -743,7 +743,7 @@ fn draw_first(ep: &Episode, agent: &str, spec: &RunSpec<'_>) -> Result<()> {
         moments: &moments,
         success: ep.success,
     };
-    write_atomic(&spec.out.join("belief.json"), serde_json::to_string_pretty(&record)?.as_bytes())
+    durable::write(&spec.out.join("belief.json"), serde_json::to_string_pretty(&record)?.as_bytes())
 }
 
 // -------------------------------------------------------------------------------------------

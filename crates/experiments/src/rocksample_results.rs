@@ -308,8 +308,10 @@ fn title(agents: &[AgentCurves], refs: &References) -> String {
 }
 
 /// Writes `rocksample.{png,svg}`, `results.json` and `results.md` into `out_dir`.
+///
+/// Every run is read before the first file is written, so that a run that does not read leaves
+/// the previous output as it was; each file is then replaced whole ([`crate::durable`]).
 pub fn write_all(runs_dir: &Path, out_dir: &Path, preamble: &str) -> Result<RockResults> {
-    std::fs::create_dir_all(out_dir)?;
     let (agents, lines, refs) = curves(runs_dir)?;
     ensure!(!agents.is_empty(), "{} holds no RockSample row's runs", runs_dir.display());
     let axis = YAxis {
@@ -320,13 +322,13 @@ pub fn write_all(runs_dir: &Path, out_dir: &Path, preamble: &str) -> Result<Rock
         // experts' curves at the right start near the exit-at-once return and climb.
         legend: LegendCorner::LowerRight,
     };
-    figures::learning_curves(&out_dir.join("rocksample"), &title(&agents, &refs), &axis, &agents, &lines)?;
     let results = collect(runs_dir)?;
-    crate::run::write_atomic(
-        &out_dir.join("results.json"),
-        serde_json::to_string_pretty(&results)?.as_bytes(),
-    )?;
-    crate::run::write_atomic(&out_dir.join("results.md"), markdown(&results, preamble).as_bytes())?;
+    let json = serde_json::to_string_pretty(&results)?;
+    let md = markdown(&results, preamble);
+    std::fs::create_dir_all(out_dir).with_context(|| format!("creating {}", out_dir.display()))?;
+    figures::learning_curves(&out_dir.join("rocksample"), &title(&agents, &refs), &axis, &agents, &lines)?;
+    crate::durable::write(&out_dir.join("results.json"), json.as_bytes())?;
+    crate::durable::write(&out_dir.join("results.md"), md.as_bytes())?;
     Ok(results)
 }
 

@@ -4,13 +4,19 @@
 //! - `config.json`: the resolved config (defaults merged with the user's file and flags);
 //! - `manifest.json`: agent, seed, commit, status, counters, final evaluation;
 //! - `curve.csv`: the learning curve ([`crate::curve`]);
-//! - `checkpoint/`: the latest checkpoint (written atomically by the agent code).
+//! - `checkpoint/`: the latest checkpoint, one file (`latest.safetensors`).
+//!
+//! Every file here but the curve is written whole through [`crate::durable::write`], so that a
+//! kill at any instant leaves each one as it was before or as it is after; the curve is
+//! appended row by row and repaired on resumption ([`crate::curve`]).
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use anyhow::{Context, Result, bail};
 use serde::{Deserialize, Serialize, de::DeserializeOwned};
+
+use crate::durable;
 
 /// Whether a run finished.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -85,7 +91,7 @@ impl RunDir {
         }
         std::fs::create_dir_all(root).with_context(|| format!("creating {}", root.display()))?;
         let config_json = serde_json::to_string_pretty(config)?;
-        write_atomic(&root.join("config.json"), config_json.as_bytes())?;
+        durable::write(&root.join("config.json"), config_json.as_bytes())?;
         let run = RunDir { root: root.to_path_buf() };
         run.write_manifest(&Manifest {
             agent: agent.to_string(),
@@ -130,9 +136,9 @@ impl RunDir {
         serde_json::from_str(&text).with_context(|| format!("parsing {}", p.display()))
     }
 
-    /// Replaces the manifest (atomically).
+    /// Replaces the manifest ([`durable::write`]: the old one or the new one, never half).
     pub fn write_manifest(&self, m: &Manifest) -> Result<()> {
-        write_atomic(&self.root.join("manifest.json"), serde_json::to_string_pretty(m)?.as_bytes())
+        durable::write(&self.root.join("manifest.json"), serde_json::to_string_pretty(m)?.as_bytes())
     }
 
     /// Reads the resolved config.
@@ -141,13 +147,6 @@ impl RunDir {
         let text = std::fs::read_to_string(&p).with_context(|| format!("reading {}", p.display()))?;
         serde_json::from_str(&text).with_context(|| format!("parsing {}", p.display()))
     }
-}
-
-/// Writes a file through a temporary name and a rename, so readers never see half of it.
-pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
-    let tmp = path.with_extension(format!("{}.tmp", path.extension().and_then(|e| e.to_str()).unwrap_or("")));
-    std::fs::write(&tmp, bytes).with_context(|| format!("writing {}", tmp.display()))?;
-    std::fs::rename(&tmp, path).with_context(|| format!("renaming {} to {}", tmp.display(), path.display()))
 }
 
 /// The commit of the working tree: `git rev-parse HEAD`, with `-dirty` when tracked files

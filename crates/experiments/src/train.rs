@@ -8,6 +8,15 @@
 //! interrupted: none lost, none twice. Row `S` is written before the checkpoint at `S`,
 //! so a kill between the two only means redoing that interval.
 //!
+//! What a kill can leave, and why each is safe: the checkpoint is one file
+//! (`checkpoint/latest.safetensors`: weights, optimiser statistics, RNG positions and counters
+//! together), replaced whole by [`durable::write`], so it is always the previous checkpoint
+//! or the new one; the manifest and config are replaced the same way; the curve is appended
+//! one flushed row at a time, and its torn last line and rows past the checkpoint are dropped
+//! on resumption. Bad input never costs a file: a fresh run's trainer is built (its config
+//! checked, its expert loaded) before its directory is created, and a resumed run's
+//! checkpoint is read and restored before its config or manifest is rewritten.
+//!
 //! `--cache` is the contract `cargo xtask reproduce-figures` relies on: a directory holding
 //! a complete run of the same config hash, seed and commit is reused as is; an unfinished one
 //! is resumed; anything else is moved aside to `DIR.stale-N` and a fresh run starts.
@@ -26,9 +35,10 @@ use serde::Serialize;
 use tracing::{info, warn};
 
 use crate::curve::{CurveRow, CurveWriter};
+use crate::durable;
 use crate::experts::{checkpoint_path, read_checkpoint};
 use crate::registry::{self, Agent, Overrides, Resolved, RunConfig};
-use crate::run::{EvalSummary, Manifest, RunDir, Status, current_commit, write_atomic};
+use crate::run::{EvalSummary, Manifest, RunDir, Status, current_commit};
 use crate::scripted::{self, Scripted};
 
 /// `experiments train`.
@@ -143,13 +153,16 @@ pub fn train(args: &TrainArgs) -> Result<()> {
             Cache::Fresh => {}
         }
     }
+    // Built before anything is written, so that a config or an expert run the trainer refuses
+    // leaves no run directory behind.
+    let ready = prepare(None, agent, &resolved, args.seed, expert.as_deref())?;
     let run = RunDir::create(out, agent.name(), args.seed, &resolved.json)?;
     if let Some(e) = &expert {
         let mut m = run.manifest()?;
         m.expert = Some(e.display().to_string());
         run.write_manifest(&m)?;
     }
-    execute(&run, agent, &resolved, args.seed, expert.as_deref(), false)
+    execute(&run, agent, &resolved, args.seed, ready)
 }
 
 fn absolute(p: &Path) -> Result<PathBuf> {
@@ -210,9 +223,24 @@ fn resume(run: &RunDir, steps: Option<u64>, expert: Option<&Path>) -> Result<()>
         warn!(started = %m.commit, now = %commit, "resuming a run started at another commit");
     }
     let hash = resolved.hash()?;
+    let expert = match (expert, &m.expert) {
+        (Some(e), _) => Some(absolute(e)?),
+        (None, Some(e)) => Some(PathBuf::from(e)),
+        (None, None) => None,
+    };
+    // The checkpoint is read and restored before the config or the manifest is rewritten: a
+    // checkpoint that does not load leaves the run directory exactly as it was.
+    let ready = prepare(Some(run), agent, &resolved, m.seed, expert.as_deref())?;
+    // A killed writer's temporary files: this process is now the run's only writer.
+    for dir in [run.path().to_path_buf(), run.checkpoint_dir()] {
+        let n = durable::remove_temps(&dir)?;
+        if n > 0 {
+            info!(dir = %dir.display(), n, "removed the temporary files of a killed writer");
+        }
+    }
     if hash != m.config_hash || m.status == Status::Complete {
         // A new budget: record it, and the run is unfinished again.
-        write_atomic(
+        durable::write(
             &run.path().join("config.json"),
             serde_json::to_string_pretty(&resolved.json)?.as_bytes(),
         )?;
@@ -220,14 +248,9 @@ fn resume(run: &RunDir, steps: Option<u64>, expert: Option<&Path>) -> Result<()>
         m.status = Status::Running;
         m.final_eval = None;
     }
-    let expert = match (expert, &m.expert) {
-        (Some(e), _) => Some(absolute(e)?),
-        (None, Some(e)) => Some(PathBuf::from(e)),
-        (None, None) => None,
-    };
     m.expert = expert.as_ref().map(|e| e.display().to_string());
     run.write_manifest(&m)?;
-    execute(run, agent, &resolved, m.seed, expert.as_deref(), true)
+    execute(run, agent, &resolved, m.seed, ready)
 }
 
 /// The progress file and bar.
@@ -265,7 +288,7 @@ impl Progress {
 
     fn write(&mut self, steps: u64) {
         // The progress file is a display aid: failing to write it must not stop training.
-        if let Err(e) = write_atomic(&self.file, format!("{steps} {}\n", self.budget).as_bytes()) {
+        if let Err(e) = durable::write_volatile(&self.file, format!("{steps} {}\n", self.budget).as_bytes()) {
             warn!("cannot write {}: {e:#}", self.file.display());
         }
         self.last_write = Some(Instant::now());
@@ -275,12 +298,47 @@ impl Progress {
 /// Counter in a checkpoint: training wall time so far, in milliseconds.
 const WALL_MS: &str = "run/wall_ms";
 
+/// Writes the trainer's checkpoint. It is one file, so [`durable::write`] makes it one atomic
+/// unit: after a kill, `latest.safetensors` is the previous checkpoint or this one, whole, and
+/// there is no set of files that could disagree with each other. (A corrupted file, which no
+/// kill produces, is refused by its content digest, [`agents::checkpoint`].)
 fn save_checkpoint(run: &RunDir, trainer: &dyn Trainer, wall_s: f64, commit: &str) -> Result<()> {
     let mut ck = trainer.checkpoint()?;
     ck.manifest.commit = Some(commit.to_string());
     ck.manifest.counters.insert(WALL_MS.into(), (wall_s * 1000.0) as u64);
-    std::fs::create_dir_all(run.checkpoint_dir())?;
-    write_atomic(&checkpoint_path(run), &ck.to_bytes()?)
+    let dir = run.checkpoint_dir();
+    std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+    durable::write(&checkpoint_path(run), &ck.to_bytes()?)
+}
+
+/// A trainer about to run: built from the resolved config, and restored from the run's
+/// checkpoint when there is one to resume from.
+struct Ready {
+    trainer: Box<dyn Trainer>,
+    /// Whether it was restored (the curve is then kept up to its step, not started again).
+    restored: bool,
+    /// Training wall time before this session (from the checkpoint).
+    wall_before: f64,
+}
+
+/// Builds the trainer and, for a run being resumed (`resume_from`) that has a checkpoint,
+/// restores it. Writes nothing.
+fn prepare(
+    resume_from: Option<&RunDir>,
+    agent: &dyn Agent,
+    resolved: &Resolved,
+    seed: u64,
+    expert: Option<&Path>,
+) -> Result<Ready> {
+    let mut trainer = agent.build(&resolved.json, seed, expert)?;
+    let Some(run) = resume_from.filter(|r| checkpoint_path(r).is_file()) else {
+        return Ok(Ready { trainer, restored: false, wall_before: 0.0 });
+    };
+    let ck = read_checkpoint(run)?;
+    trainer.restore(&ck).with_context(|| format!("restoring {}", checkpoint_path(run).display()))?;
+    let wall_before = ck.manifest.counters.get(WALL_MS).copied().unwrap_or(0) as f64 / 1000.0;
+    info!(env_steps = trainer.env_steps(), "resumed from the checkpoint");
+    Ok(Ready { trainer, restored: true, wall_before })
 }
 
 /// What the evaluation points of one training session share.
@@ -341,28 +399,16 @@ impl Session<'_> {
     }
 }
 
-fn execute(
-    run: &RunDir,
-    agent: &dyn Agent,
-    resolved: &Resolved,
-    seed: u64,
-    expert: Option<&Path>,
-    resuming: bool,
-) -> Result<()> {
+fn execute(run: &RunDir, agent: &dyn Agent, resolved: &Resolved, seed: u64, ready: Ready) -> Result<()> {
     let cfg = &resolved.run;
-    let mut trainer = agent.build(&resolved.json, seed, expert)?;
+    let Ready { mut trainer, restored, wall_before } = ready;
     let names = trainer.metric_names();
     let name_refs: Vec<&str> = names.iter().map(String::as_str).collect();
     let commit = current_commit();
-    let has_checkpoint = checkpoint_path(run).is_file();
-    let (mut curve, wall_before) = if resuming && has_checkpoint {
-        let ck = read_checkpoint(run)?;
-        trainer.restore(&ck).with_context(|| format!("restoring {}", checkpoint_path(run).display()))?;
-        let wall = ck.manifest.counters.get(WALL_MS).copied().unwrap_or(0) as f64 / 1000.0;
-        info!(env_steps = trainer.env_steps(), "resumed from the checkpoint");
-        (CurveWriter::resume(&run.curve_path(), &name_refs, trainer.env_steps())?, wall)
+    let mut curve = if restored {
+        CurveWriter::resume(&run.curve_path(), &name_refs, trainer.env_steps())?
     } else {
-        (CurveWriter::create(&run.curve_path(), &name_refs)?, 0.0)
+        CurveWriter::create(&run.curve_path(), &name_refs)?
     };
     info!(
         agent = agent.name(),
@@ -381,7 +427,7 @@ fn execute(
         eval_seed: eval_seed(seed),
         progress: Progress::new(run, cfg.env_steps, agent.name()),
     };
-    if !(resuming && has_checkpoint) {
+    if !restored {
         // The row at step 0: the untrained policy, where every curve starts.
         session.eval_row(trainer.as_mut(), &mut curve, cfg)?;
     }
@@ -473,7 +519,9 @@ pub fn load_trainer(dir: &Path) -> Result<(RunDir, Manifest, Box<dyn Trainer>)> 
     if !checkpoint_path(&run).is_file() {
         bail!("{} has no checkpoint yet", dir.display());
     }
-    trainer.restore(&read_checkpoint(&run)?)?;
+    trainer
+        .restore(&read_checkpoint(&run)?)
+        .with_context(|| format!("restoring {}", checkpoint_path(&run).display()))?;
     Ok((run, m, trainer))
 }
 
