@@ -152,6 +152,13 @@ fn check_error(text: &str, line: usize, kind: impl Fn(&ParseErrorKind) -> bool) 
 }
 
 #[test]
+fn a_row_that_does_not_sum_to_one_is_named_by_line_table_action_and_state() {
+    let text = TIGER.replace("R: listen", "T: listen : tiger-left : tiger-right 0.5\nR: listen");
+    let err = parse_pomdp(&text).unwrap_err().to_string();
+    assert_eq!(err, "line 29: T row of action `listen`, state `tiger-left` sums to 1.5, not 1");
+}
+
+#[test]
 fn malformed_files_are_errors_that_name_the_line() {
     check_error(
         &TIGER.replace("T: open-left\n", "T: open-middle\n"),

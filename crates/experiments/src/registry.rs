@@ -203,12 +203,46 @@ impl<C: AgentConfig> Typed<C> {
                 // that `{"asym_a2c": {"lr": 1e-3}}` keeps the agent's own default for every other
                 // field of `asym_a2c` (the agent's defaults can differ from the section type's).
                 let user: serde_json::Value = serde_json::from_str(t).with_context(what)?;
-                let mut merged = serde_json::to_value(C::default()).with_context(what)?;
-                merge_over(&mut merged, user);
-                serde_json::from_value(merged).with_context(what)
+                let defaults = serde_json::to_value(C::default()).with_context(what)?;
+                let mut merged = defaults.clone();
+                merge_over(&mut merged, user.clone());
+                serde_json::from_value(merged).map_err(|e| match bad_field::<C>(&defaults, &user) {
+                    // A value of the wrong type: serde's message does not say where it is.
+                    Some(field) => anyhow::Error::new(e).context(format!("{}: field {field}", what())),
+                    None => anyhow::Error::new(e).context(what()),
+                })
             }
         }
     }
+}
+
+/// The first field of `user` (as a dotted path) that the config type refuses on its own over
+/// `defaults`, if one does: the field a type error is about.
+fn bad_field<C: serde::de::DeserializeOwned>(
+    defaults: &serde_json::Value,
+    user: &serde_json::Value,
+) -> Option<String> {
+    fn leaves(v: &serde_json::Value, path: &mut Vec<String>, out: &mut Vec<Vec<String>>) {
+        match v.as_object() {
+            Some(o) if !o.is_empty() => {
+                for (k, child) in o {
+                    path.push(k.clone());
+                    leaves(child, path, out);
+                    path.pop();
+                }
+            }
+            _ => out.push(path.clone()),
+        }
+    }
+    let mut paths = Vec::new();
+    leaves(user, &mut Vec::new(), &mut paths);
+    paths.into_iter().find_map(|path| {
+        let leaf = path.iter().try_fold(user, |v, k| v.get(k))?.clone();
+        let single = path.iter().rev().fold(leaf, |v, k| serde_json::json!({ k.as_str(): v }));
+        let mut merged = defaults.clone();
+        merge_over(&mut merged, single);
+        serde_json::from_value::<C>(merged).is_err().then(|| path.join("."))
+    })
 }
 
 /// Writes `top` over `base`: objects are merged key by key, anything else replaces.
