@@ -1,2 +1,4 @@
-// Present only so that `syn` is a build-dependency (see Cargo.toml).
+//! Present only so that `syn` is a build-dependency of this crate (see `Cargo.toml`): it
+//! joins the feature set that proc-macros and build scripts share.
+
 fn main() {}
