@@ -13,6 +13,7 @@ pub mod experts;
 pub mod fig4;
 pub mod figures;
 pub mod policy;
+pub mod provenance;
 pub mod registry;
 pub mod results;
 pub mod robot;

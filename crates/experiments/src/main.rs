@@ -9,7 +9,11 @@ use anyhow::Result;
 use clap::{Parser, Subcommand};
 
 #[derive(Parser, Debug)]
-#[command(name = "experiments", about = "Finger-domain experiments (Nguyen et al., 2020)")]
+#[command(
+    name = "experiments",
+    about = "Finger-domain experiments (Nguyen et al., 2020)",
+    version = experiments::provenance::VERSION
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -35,6 +39,16 @@ enum Command {
     Agents(AgentsArgs),
     /// Discounted return and exit rate of a RockSample run's latest checkpoint (one JSON line).
     RocksampleEval(experiments::rocksample::RockEvalArgs),
+    /// What built this binary: its version, the commit of its sources and whether they
+    /// differed from it (the label every run's manifest records).
+    BuildInfo(BuildInfoArgs),
+}
+
+#[derive(clap::Args, Debug)]
+struct BuildInfoArgs {
+    /// Print one JSON object (`version`, `commit`, `sha`, `dirty`, `diff_hash`, `origin`).
+    #[arg(long)]
+    json: bool,
 }
 
 #[derive(clap::Args, Debug)]
@@ -95,6 +109,25 @@ fn main() -> Result<()> {
             Ok(())
         }
         Command::RocksampleEval(args) => experiments::rocksample::eval(&args),
+        Command::BuildInfo(args) => {
+            let b = experiments::provenance::BUILD;
+            if args.json {
+                println!("{}", b.to_json());
+            } else {
+                println!("experiments {}", b.version);
+                println!("commit {}", b.commit);
+                let state = match (b.origin, b.dirty) {
+                    ("git", None) => "the sources are the commit's".to_string(),
+                    ("git", Some(h)) => format!("the sources differed from the commit (difference {h})"),
+                    ("FINGER_COMMIT", _) => {
+                        "not a git checkout: the label is FINGER_COMMIT's at build time".to_string()
+                    }
+                    _ => "not a git checkout, and no FINGER_COMMIT at build time".to_string(),
+                };
+                println!("{state}");
+            }
+            Ok(())
+        }
         Command::Figures(args) => {
             let n = match args.domain {
                 experiments::registry::Domain::Finger => {

@@ -11,7 +11,6 @@
 //! appended row by row and repaired on resumption ([`crate::curve`]).
 
 use std::path::{Path, PathBuf};
-use std::process::Command;
 
 use anyhow::{Context, Result, bail};
 use serde::{Deserialize, Serialize, de::DeserializeOwned};
@@ -57,7 +56,8 @@ pub struct Manifest {
     pub agent: String,
     /// The run's root seed.
     pub seed: u64,
-    /// The commit the run was started from (`git describe`-like, `-dirty` when modified).
+    /// What built the binary that started the run: its commit, with `-dirty-<hash>` when the
+    /// compiled sources differed from it ([`crate::provenance::BUILD`]).
     pub commit: String,
     /// A hash of the resolved config, for caches.
     pub config_hash: String,
@@ -96,7 +96,7 @@ impl RunDir {
         run.write_manifest(&Manifest {
             agent: agent.to_string(),
             seed,
-            commit: current_commit(),
+            commit: crate::provenance::BUILD.commit.to_string(),
             config_hash: fnv_hex(config_json.as_bytes()),
             status: Status::Running,
             env_steps: 0,
@@ -146,36 +146,6 @@ impl RunDir {
         let p = self.root.join("config.json");
         let text = std::fs::read_to_string(&p).with_context(|| format!("reading {}", p.display()))?;
         serde_json::from_str(&text).with_context(|| format!("parsing {}", p.display()))
-    }
-}
-
-/// The commit of the working tree: `git rev-parse HEAD`, with `-dirty` when tracked files
-/// differ from it, or `unknown` outside a git checkout. `FINGER_COMMIT` overrides it (for
-/// builds from a source archive).
-///
-/// Git runs in the source tree the binary was built from, not in the current directory, so
-/// that a run started from elsewhere still records the code that made it.
-pub fn current_commit() -> String {
-    if let Ok(c) = std::env::var("FINGER_COMMIT") {
-        return c;
-    }
-    let git = |args: &[&str]| {
-        Command::new("git")
-            .arg("-C")
-            .arg(env!("CARGO_MANIFEST_DIR"))
-            .args(args)
-            .output()
-            .ok()
-            .filter(|o| o.status.success())
-            .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string())
-    };
-    match git(&["rev-parse", "HEAD"]) {
-        Some(sha) => {
-            let dirty =
-                git(&["status", "--porcelain", "--untracked-files=no"]).is_some_and(|s| !s.is_empty());
-            if dirty { format!("{sha}-dirty") } else { sha }
-        }
-        None => "unknown".to_string(),
     }
 }
 

@@ -18,8 +18,10 @@
 //! checkpoint is read and restored before its config or manifest is rewritten.
 //!
 //! `--cache` is the contract `cargo xtask reproduce-figures` relies on: a directory holding
-//! a complete run of the same config hash, seed and commit is reused as is; an unfinished one
-//! is resumed; anything else is moved aside to `DIR.stale-N` and a fresh run starts.
+//! a complete run of the same config hash and seed, made by a binary of the same commit label
+//! as this one ([`crate::provenance::BUILD`]), is reused as is; an unfinished one is resumed;
+//! anything else is moved aside to `DIR.stale-N` (never deleted), with a warning naming what
+//! differs, both commit labels included, and a fresh run starts.
 //!
 //! While training, `DIR/progress` holds `"ENV_STEPS BUDGET"`, rewritten about once a second,
 //! and an indicatif bar with ETA is drawn on stderr unless `FINGER_NO_PROGRESS=1`.
@@ -37,8 +39,9 @@ use tracing::{info, warn};
 use crate::curve::{CurveRow, CurveWriter};
 use crate::durable;
 use crate::experts::{checkpoint_path, read_checkpoint};
+use crate::provenance::BUILD;
 use crate::registry::{self, Agent, Overrides, Resolved, RunConfig};
-use crate::run::{EvalSummary, Manifest, RunDir, Status, current_commit};
+use crate::run::{EvalSummary, Manifest, RunDir, Status};
 use crate::scripted::{self, Scripted};
 
 /// `experiments train`.
@@ -140,8 +143,9 @@ pub fn train(args: &TrainArgs) -> Result<()> {
             Cache::Complete(m) => {
                 let e = m.final_eval.as_ref();
                 println!(
-                    "{} is complete for this config, seed and commit (success {}); nothing to do",
+                    "{} is complete for this config, seed and commit {} (success {}); nothing to do",
                     out.display(),
+                    m.commit,
                     e.map_or("?".to_string(), |e| format!("{:.3}", e.success_rate))
                 );
                 return Ok(());
@@ -175,25 +179,25 @@ enum Cache {
     Fresh,
 }
 
-/// What `--cache` finds in `out`; moves anything that is not this run aside.
+/// What `--cache` finds in `out`; moves anything that is not this run aside (never deletes it).
 fn cached(out: &Path, agent: &dyn Agent, seed: u64, resolved: &Resolved) -> Result<Cache> {
     let occupied = out.is_dir() && std::fs::read_dir(out)?.next().is_some();
     if !occupied {
         return Ok(Cache::Fresh);
     }
-    if let Ok(run) = RunDir::open(out) {
-        let m = run.manifest()?;
-        let same = m.agent == agent.name()
-            && m.seed == seed
-            && m.config_hash == resolved.hash()?
-            && m.commit == current_commit();
-        if same {
-            return Ok(match m.status {
-                Status::Complete => Cache::Complete(Box::new(m)),
-                Status::Running => Cache::Unfinished,
-            });
+    let why = match RunDir::open(out).and_then(|run| run.manifest()) {
+        Ok(m) => {
+            let differences = differences(&m, agent.name(), seed, &resolved.hash()?, BUILD.commit);
+            if differences.is_empty() {
+                return Ok(match m.status {
+                    Status::Complete => Cache::Complete(Box::new(m)),
+                    Status::Running => Cache::Unfinished,
+                });
+            }
+            differences.join("; ")
         }
-    }
+        Err(e) => format!("no readable run there ({e:#})"),
+    };
     let mut n = 1;
     let aside = loop {
         let candidate = PathBuf::from(format!("{}.stale-{n}", out.display()));
@@ -203,8 +207,26 @@ fn cached(out: &Path, agent: &dyn Agent, seed: u64, resolved: &Resolved) -> Resu
         n += 1;
     };
     std::fs::rename(out, &aside).with_context(|| format!("moving {} aside", out.display()))?;
-    warn!(from = %out.display(), to = %aside.display(), "not this run: moved aside");
+    warn!(from = %out.display(), to = %aside.display(), why = %why, "not this run: moved aside");
     Ok(Cache::Fresh)
+}
+
+/// How the run a manifest records differs from the run asked for (agent, seed, config hash and
+/// the label of the binary), one phrase per field that differs; empty when it is this run.
+fn differences(m: &Manifest, agent: &str, seed: u64, config_hash: &str, commit: &str) -> Vec<String> {
+    let mut out = Vec::new();
+    let fields: [(&str, String, String); 4] = [
+        ("agent", m.agent.clone(), agent.to_string()),
+        ("seed", m.seed.to_string(), seed.to_string()),
+        ("config hash", m.config_hash.clone(), config_hash.to_string()),
+        ("commit", m.commit.clone(), commit.to_string()),
+    ];
+    for (what, theirs, ours) in fields {
+        if theirs != ours {
+            out.push(format!("{what}: the run's is {theirs}, this binary's {ours}"));
+        }
+    }
+    out
 }
 
 fn resume(run: &RunDir, steps: Option<u64>, expert: Option<&Path>) -> Result<()> {
@@ -218,9 +240,8 @@ fn resume(run: &RunDir, steps: Option<u64>, expert: Option<&Path>) -> Result<()>
         .with_context(|| format!("reading {}/config.json", run.path().display()))?;
     let origin = format!("{}/config.json", run.path().display());
     let resolved = agent.resolve(Some(&text), &origin, steps)?;
-    let commit = current_commit();
-    if m.commit != commit {
-        warn!(started = %m.commit, now = %commit, "resuming a run started at another commit");
+    if m.commit != BUILD.commit {
+        warn!(started = %m.commit, now = %BUILD.commit, "resuming a run started by a binary of another commit");
     }
     let hash = resolved.hash()?;
     let expert = match (expert, &m.expert) {
@@ -404,7 +425,7 @@ fn execute(run: &RunDir, agent: &dyn Agent, resolved: &Resolved, seed: u64, read
     let Ready { mut trainer, restored, wall_before } = ready;
     let names = trainer.metric_names();
     let name_refs: Vec<&str> = names.iter().map(String::as_str).collect();
-    let commit = current_commit();
+    let commit = BUILD.commit.to_string();
     let mut curve = if restored {
         CurveWriter::resume(&run.curve_path(), &name_refs, trainer.env_steps())?
     } else {

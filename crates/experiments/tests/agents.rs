@@ -24,7 +24,7 @@ fn tiny(row: &str) -> PathBuf {
 
 fn train(agent: &str, config: &Path, out: &Path, expert: Option<&Path>) {
     let mut c = Command::new(env!("CARGO_BIN_EXE_experiments"));
-    c.env("FINGER_NO_PROGRESS", "1").env("RUST_LOG", "warn").env("FINGER_COMMIT", "test-commit");
+    c.env("FINGER_NO_PROGRESS", "1").env("RUST_LOG", "warn");
     c.args(["train", "--agent", agent, "--seed", "1", "--steps", "2000", "--config"])
         .arg(config)
         .arg("--out")
@@ -58,7 +58,10 @@ fn a_tiny_run_of_every_row_loads_back_through_its_policy_loader() {
         let expert = agent.expert().map(|e| root.join(e));
         train(agent.name(), &config, &dir, expert.as_deref());
         let run = RunDir::open(&dir).unwrap();
-        assert_eq!(run.manifest().unwrap().agent, agent.name());
+        let manifest = run.manifest().unwrap();
+        assert_eq!(manifest.agent, agent.name());
+        // The run records what built the binary that made it.
+        assert_eq!(manifest.commit, experiments::provenance::BUILD.commit);
         let config: serde_json::Value = run.config().unwrap();
         assert_eq!(experiments::results::row_of(agent.name(), &config), row.name);
         let spec = agent.policy(&config).unwrap();

@@ -1,15 +1,18 @@
 //! The `experiments train` / `eval` command line, run as a process: bad configs are refused
 //! with a message naming the field, a run killed with SIGKILL and resumed ends with the same
 //! curve as one never interrupted (no row lost or duplicated), `--cache` reuses a complete
-//! run and moves a foreign one aside, and `eval` prints its one JSON line.
+//! run and moves a foreign one aside (a run of another binary's commit included), `eval` prints
+//! its one JSON line, and the binary reports the label its build script recorded.
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
+use experiments::provenance::BUILD;
+
 fn exe() -> Command {
     let mut c = Command::new(env!("CARGO_BIN_EXE_experiments"));
-    c.env("FINGER_NO_PROGRESS", "1").env("RUST_LOG", "warn").env("FINGER_COMMIT", "test-commit");
+    c.env("FINGER_NO_PROGRESS", "1").env("RUST_LOG", "warn");
     c
 }
 
@@ -92,9 +95,12 @@ fn data_rows(dir: &Path) -> usize {
     std::fs::read_to_string(dir.join("curve.csv")).map_or(0, |t| t.matches('\n').count().saturating_sub(1))
 }
 
+fn manifest(dir: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(dir.join("manifest.json")).unwrap()).unwrap()
+}
+
 fn final_eval(dir: &Path) -> serde_json::Value {
-    let m: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.join("manifest.json")).unwrap()).unwrap();
+    let m = manifest(dir);
     assert_eq!(m["status"], "complete");
     m["final_eval"].clone()
 }
@@ -171,6 +177,7 @@ fn cache_reuses_a_complete_run_and_moves_a_foreign_one_aside_and_eval_prints_jso
     let o = exe().args(args).arg(&out).output().unwrap();
     assert!(o.status.success(), "{}", stderr(&o));
     let curve = std::fs::read_to_string(out.join("curve.csv")).unwrap();
+    assert_eq!(manifest(&out)["commit"], BUILD.commit, "the run records the binary's label");
     let o = exe().args(args).arg(&out).output().unwrap();
     assert!(o.status.success() && String::from_utf8_lossy(&o.stdout).contains("nothing to do"));
     assert_eq!(std::fs::read_to_string(out.join("curve.csv")).unwrap(), curve, "a cached run was redone");
@@ -194,9 +201,45 @@ fn cache_reuses_a_complete_run_and_moves_a_foreign_one_aside_and_eval_prints_jso
     assert_eq!(v["agent"], "mdp-expert");
     assert_eq!(v["episodes"], 30);
     assert_eq!(v["scripted_sweep"]["success_rate"], 1.0);
+    // A complete run of a binary built from another commit is retrained, and kept aside, not
+    // deleted; the warning names both labels.
+    let mut m = manifest(&out);
+    m["commit"] = "0123abcd-dirty-00000000000000ff".into();
+    std::fs::write(out.join("manifest.json"), serde_json::to_string_pretty(&m).unwrap()).unwrap();
+    let o = exe().args(other).arg(&out).output().unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let log = stderr(&o);
+    assert!(log.contains("moved aside") && log.contains("0123abcd-dirty-00000000000000ff"), "{log}");
+    assert!(log.contains(&format!("this binary's {}", BUILD.commit)), "{log}");
+    let aside2 = PathBuf::from(format!("{}.stale-2", out.display()));
+    assert_eq!(manifest(&aside2)["commit"], "0123abcd-dirty-00000000000000ff");
+    assert_eq!(manifest(&aside2)["status"], "complete");
+    assert_eq!(manifest(&out)["commit"], BUILD.commit);
+    assert_eq!(final_eval(&out)["seed"], 2);
+
     // Without --cache, an occupied directory is refused.
     let o =
         exe().args(["train", "--agent", "mdp-expert", "--config", &cfg, "--out"]).arg(&out).output().unwrap();
     assert!(!o.status.success() && stderr(&o).contains("already holds a run"), "{}", stderr(&o));
     std::fs::remove_dir_all(&d).unwrap();
+}
+
+#[test]
+fn the_binary_reports_the_label_its_build_recorded() {
+    let o = run(&["build-info", "--json"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(v, BUILD.to_json());
+    assert_eq!(v["commit"], BUILD.commit);
+    assert!(!BUILD.commit.is_empty());
+    let o = run(&["--version"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(
+        String::from_utf8_lossy(&o.stdout),
+        format!("experiments {}\n", experiments::provenance::VERSION)
+    );
+    assert!(String::from_utf8_lossy(&o.stdout).contains(BUILD.commit));
+    // The words name the same label.
+    let o = run(&["build-info"]);
+    assert!(String::from_utf8_lossy(&o.stdout).contains(&format!("commit {}\n", BUILD.commit)));
 }

@@ -43,7 +43,7 @@ fn train(agent: &str, config: &str, expert: Option<&Path>) -> PathBuf {
     std::fs::write(&cfg, config).unwrap();
     let out = d.join("run");
     let mut c = Command::new(env!("CARGO_BIN_EXE_experiments"));
-    c.env("FINGER_NO_PROGRESS", "1").env("RUST_LOG", "warn").env("FINGER_COMMIT", "test-commit");
+    c.env("FINGER_NO_PROGRESS", "1").env("RUST_LOG", "warn");
     c.args(["train", "--agent", agent, "--seed", "7", "--config"]).arg(&cfg).arg("--out").arg(&out);
     if let Some(e) = expert {
         c.arg("--expert").arg(e);

@@ -8,7 +8,7 @@ use std::process::{Command, Output};
 
 fn exe() -> Command {
     let mut c = Command::new(env!("CARGO_BIN_EXE_experiments"));
-    c.env("FINGER_NO_PROGRESS", "1").env("RUST_LOG", "warn").env("FINGER_COMMIT", "test-commit");
+    c.env("FINGER_NO_PROGRESS", "1").env("RUST_LOG", "warn");
     c
 }
 
