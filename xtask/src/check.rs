@@ -8,6 +8,9 @@
 //!   `results.json` says `"domain": "rocksample"`) is checked the same way for its own files:
 //!   `rocksample.{png,svg}`, the table of every RockSample row with the discounted returns, exit
 //!   rates and the reference values.
+//!   With `--expect-commit SHA` it also requires every run's manifest to record exactly that
+//!   commit: CI passes `git rev-parse HEAD` of its clean clone, so a run that records `-dirty`
+//!   or another commit has a wrong provenance.
 //! - `check-shards`: the sweep spread over two shards and merged gives the same runs, curves and
 //!   table as the sweep run at once. It uses the deterministic tiny configs of
 //!   `xtask/configs/tiny` (one worker per expert: a multi-worker A3C run is not bit-reproducible)
@@ -26,6 +29,10 @@ use crate::root;
 pub struct CheckResultsArgs {
     /// The output directory of `reproduce-figures` or `merge-results`.
     dir: PathBuf,
+    /// Also require every run's manifest to record exactly this commit (a clean build of it
+    /// records the bare sha).
+    #[arg(long, value_name = "SHA")]
+    expect_commit: Option<String>,
 }
 
 #[derive(clap::Args, Debug)]
@@ -309,7 +316,28 @@ fn check_rocksample_dir(dir: &Path, rows: &[String]) -> Result<String> {
 pub fn check_results(args: &CheckResultsArgs) -> Result<()> {
     let found = check_results_dir(&args.dir)?;
     println!("{}: well-formed: {found}", args.dir.display());
+    if let Some(commit) = &args.expect_commit {
+        let n = check_commits(&args.dir, commit)?;
+        println!("{}: all {n} manifests record commit {commit}", args.dir.display());
+    }
     Ok(())
+}
+
+/// Every run of `dir/runs` (runs moved aside excepted) records exactly the commit `expected`;
+/// returns how many runs there are.
+fn check_commits(dir: &Path, expected: &str) -> Result<usize> {
+    let names = run_names(dir)?;
+    ensure!(!names.is_empty(), "{}: no runs", dir.display());
+    let mut wrong = Vec::new();
+    for name in &names {
+        let m = read_json(&dir.join("runs").join(name).join("manifest.json"))?;
+        let commit = m.get("commit").and_then(|c| c.as_str()).unwrap_or("(none)");
+        if commit != expected {
+            wrong.push(format!("{name}: {commit}"));
+        }
+    }
+    ensure!(wrong.is_empty(), "runs that do not record commit {expected}:\n  {}", wrong.join("\n  "));
+    Ok(names.len())
 }
 
 /// A curve without its wall-time column (the only column two identical runs may differ in).
@@ -475,6 +503,29 @@ mod tests {
         assert!(format!("{err:#}").contains("no row for dagger-pomdp"), "{err:#}");
         assert!(check_json(&out.join("results.json"), &[]).is_err());
         std::fs::remove_dir_all(&out).unwrap();
+    }
+
+    #[test]
+    fn an_expected_commit_must_be_recorded_by_every_manifest_exactly() {
+        let d = std::env::temp_dir().join(format!("xtask-commits-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&d);
+        let head = "0123456789abcdef0123456789abcdef01234567";
+        let run = |name: &str, commit: &str| {
+            let r = d.join("runs").join(name);
+            std::fs::create_dir_all(&r).unwrap();
+            std::fs::write(r.join("manifest.json"), serde_json::json!({ "commit": commit }).to_string())
+                .unwrap();
+        };
+        run("a__seed0", head);
+        run("b__seed0", head);
+        // A run moved aside is part of no result.
+        run("b__seed0.stale-1", "elsewhere");
+        assert_eq!(check_commits(&d, head).unwrap(), 2);
+        run("b__seed1", &format!("{head}-dirty-00000000000000ff"));
+        let err = format!("{:#}", check_commits(&d, head).unwrap_err());
+        assert!(err.contains("b__seed1") && err.contains("-dirty-") && !err.contains("a__seed0"), "{err}");
+        std::fs::remove_dir_all(&d).unwrap();
+        assert!(check_commits(&d, head).is_err(), "no runs at all is no proof");
     }
 
     #[test]

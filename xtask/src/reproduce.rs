@@ -4,7 +4,9 @@
 //! and the expert run it needs first are the `experiments` registry's, asked of the binary
 //! (`experiments agents --json`) rather than listed here. Each run is one process of the
 //! release `experiments` binary (`experiments train ... --cache`), which skips a run already
-//! complete for the same config, seed and commit, and resumes an interrupted one; this module
+//! complete for the same config and seed by a binary of the same commit, and resumes an
+//! interrupted one. Each run records the commit its binary was built from by itself (the
+//! label `experiments build-info` prints); this module never asks the checkout. It
 //! only schedules those processes (dependencies first, at most `--jobs` threads busy), shows
 //! their progress and builds the figures at the end (`experiments figures`, `experiments fig4`).
 //!
@@ -186,7 +188,8 @@ struct RunSpec {
 
 /// Builds the release `experiments` binary and returns its path; with `FINGER_EXPERIMENTS_BIN`
 /// set, uses that binary as it is (a cluster's prebuilt one, or a sweep that must keep one
-/// binary while the checkout changes under it; pair it with `FINGER_COMMIT`).
+/// binary while the checkout changes under it). Either way the runs record the commit that
+/// binary was built from, whatever the checkout holds by then.
 pub fn build_experiments() -> Result<PathBuf> {
     if let Some(bin) = std::env::var_os("FINGER_EXPERIMENTS_BIN") {
         let bin = PathBuf::from(bin);
@@ -345,7 +348,7 @@ fn progress_of(dir: &Path) -> Option<(u64, u64)> {
     Some((it.next()??, it.next()??))
 }
 
-fn spawn(exe: &Path, spec: &RunSpec, commit: &str) -> Result<Child> {
+fn spawn(exe: &Path, spec: &RunSpec) -> Result<Child> {
     std::fs::create_dir_all(&spec.dir)?;
     let log = std::fs::File::create(spec.dir.with_extension("log"))?;
     let mut cmd = Command::new(exe);
@@ -356,42 +359,39 @@ fn spawn(exe: &Path, spec: &RunSpec, commit: &str) -> Result<Child> {
         .stdin(Stdio::null())
         .stdout(log.try_clone()?)
         .stderr(log)
-        .env("FINGER_NO_PROGRESS", "1")
-        .env("FINGER_COMMIT", commit);
+        .env("FINGER_NO_PROGRESS", "1");
     if let Some(n) = &spec.needs {
         cmd.arg("--expert").arg(n);
     }
     cmd.spawn().with_context(|| format!("starting {}", spec.dir.display()))
 }
 
-/// Resolves the commit once for the whole invocation and hands it to every run through
-/// `FINGER_COMMIT`, so that editing the checkout while a long sweep runs cannot give its runs
-/// different (or `-dirty`) commits. An already set `FINGER_COMMIT` is kept.
-fn pin_commit() -> String {
-    if let Ok(c) = std::env::var("FINGER_COMMIT") {
-        return c;
+/// The commit label of the binary `exe` (`experiments build-info --json`): what every run it
+/// makes records.
+pub fn built_from(exe: &Path) -> Result<String> {
+    let out = Command::new(exe)
+        .args(["build-info", "--json"])
+        .output()
+        .with_context(|| format!("asking experiments ({}) what built it", exe.display()))?;
+    ensure!(
+        out.status.success(),
+        "experiments build-info failed: {}",
+        String::from_utf8_lossy(&out.stderr).trim()
+    );
+    parse_build_info(&out.stdout)
+}
+
+fn parse_build_info(json: &[u8]) -> Result<String> {
+    #[derive(serde::Deserialize)]
+    struct BuildInfo {
+        commit: String,
     }
-    let git = |args: &[&str]| {
-        Command::new("git")
-            .current_dir(root())
-            .args(args)
-            .output()
-            .ok()
-            .filter(|o| o.status.success())
-            .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string())
-    };
-    match git(&["rev-parse", "HEAD"]) {
-        Some(sha) => {
-            let dirty =
-                git(&["status", "--porcelain", "--untracked-files=no"]).is_some_and(|s| !s.is_empty());
-            if dirty { format!("{sha}-dirty") } else { sha }
-        }
-        None => "unknown".to_string(),
-    }
+    let b: BuildInfo = serde_json::from_slice(json).context("experiments build-info printed no commit")?;
+    Ok(b.commit)
 }
 
 /// Runs the list: dependencies first, at most `jobs` threads busy, progress shown.
-fn execute(exe: &Path, specs: &[RunSpec], jobs: usize, commit: &str) -> Result<()> {
+fn execute(exe: &Path, specs: &[RunSpec], jobs: usize) -> Result<()> {
     let multi = MultiProgress::new();
     let style = ProgressStyle::with_template("{prefix:>32} [{bar:30}] {percent:>3}% {msg} eta {eta}")
         .unwrap_or_else(|_| ProgressStyle::default_bar())
@@ -453,7 +453,7 @@ fn execute(exe: &Path, specs: &[RunSpec], jobs: usize, commit: &str) -> Result<(
             // A run wider than the whole budget still runs, alone.
             let fits = spec.threads <= free || (running.is_empty() && free == jobs);
             if dep_ready && fits {
-                let child = spawn(exe, spec, commit)?;
+                let child = spawn(exe, spec)?;
                 let bar = multi.insert_before(&total, ProgressBar::new(1));
                 bar.set_style(style.clone());
                 bar.set_prefix(spec.name());
@@ -540,14 +540,14 @@ pub fn run(args: &ReproduceArgs) -> Result<()> {
     let out = args.out.clone().unwrap_or_else(|| root().join("results").join(default_out));
     std::fs::create_dir_all(out.join("runs"))?;
     let exe = build_experiments()?;
-    let commit = pin_commit();
+    let commit = built_from(&exe)?;
     let specs = plan(args, &out, &exe)?;
     let jobs = args.jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(2, |n| n.get()));
-    println!("{} runs, {jobs} threads, into {}", specs.len(), out.display());
-    execute(&exe, &specs, jobs, &commit)?;
+    println!("{} runs, {jobs} threads, into {}; experiments built from {commit}", specs.len(), out.display());
+    execute(&exe, &specs, jobs)?;
     if !args.no_figures {
         let preamble = format!(
-            "Built by `cargo xtask reproduce-figures{}{}` ({} seeds, {jobs} threads); this invocation took {:.0} s of wall time (runs already complete were reused).",
+            "Built by `cargo xtask reproduce-figures{}{}` ({} seeds, {jobs} threads) with an `experiments` binary built from commit `{commit}`; this invocation took {:.0} s of wall time (runs already complete were reused).",
             if args.domain == Domain::Rocksample { " --domain rocksample" } else { "" },
             if args.quick { " --quick" } else { "" },
             args.seeds.unwrap_or(if args.quick { 2 } else { 3 }),
@@ -747,6 +747,14 @@ mod tests {
         assert!(err.contains("out/runs/drqn__seed0/manifest.json"), "{err}");
         assert_eq!(std::fs::read(root.join("out/runs/drqn__seed0/manifest.json")).unwrap(), before);
         std::fs::remove_dir_all(&root).unwrap();
+    }
+
+    #[test]
+    fn the_commit_is_read_from_the_binarys_build_info() {
+        let json = br#"{"commit": "abc-dirty-0123456789abcdef", "sha": "abc", "dirty": true, "diff_hash": "0123456789abcdef", "origin": "git", "version": "0.1.0"}"#;
+        assert_eq!(parse_build_info(json).unwrap(), "abc-dirty-0123456789abcdef");
+        assert!(parse_build_info(br#"{"sha": "abc"}"#).is_err());
+        assert!(parse_build_info(b"experiments 0.1.0").is_err());
     }
 
     #[test]
