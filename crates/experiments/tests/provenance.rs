@@ -9,6 +9,9 @@
 //! It builds `experiments` there into this build's own target directory, so the dependencies
 //! are not compiled again, and only in an optimised test build (`cargo test --release`, the
 //! pass CI runs): a debug test pass would compile the whole workspace once more.
+//! It rebuilds the workspace's own crates three times, minutes on 2 cores, so it is ignored
+//! by the test command and run by CI as a step of its own
+//! (`cargo test --release -p experiments --test provenance -- --ignored`).
 //! The copy's workspace crates build with `incremental` on, which gives them other artifact
 //! names than this build's (they never overwrite its libraries) and makes the two rebuilds
 //! after an edit quick.
@@ -160,6 +163,7 @@ fn append(path: &Path, text: &str) {
 }
 
 #[test]
+#[ignore = "rebuilds the workspace's own crates in a copy, three times (minutes); CI runs it with --ignored"]
 fn a_run_from_a_clean_checkout_records_its_commit_and_a_source_edit_marks_the_build_dirty() {
     if cfg!(debug_assertions) {
         eprintln!("skipped: it builds `experiments` in release, and runs in `cargo test --release`");
