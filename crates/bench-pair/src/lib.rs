@@ -112,8 +112,9 @@ pub struct Options {
     pub max_rounds: usize,
     /// How long one side's sample should last (its iteration count is chosen for it).
     pub sample: Duration,
-    /// The fast side runs this many times the iterations it reports (1 = as it is): a
-    /// deliberate slowdown of the fast side by this factor, to show the gate catches it.
+    /// After each sample, the fast side's thread spins for this factor minus one times the
+    /// sample's time (1 = as it is): a deliberate slowdown of the fast side by this factor,
+    /// to show the gate catches it.
     pub slowdown: f64,
 }
 
@@ -154,43 +155,67 @@ fn iterations_for(ns: f64, target: Duration) -> u64 {
     ((target.as_secs_f64() * 1e9 / ns).ceil() as u64).max(1)
 }
 
-/// Measures one pair: a warm-up of each side, then rounds that time both, alternating which
-/// goes first.
-pub fn measure(pair: &mut Pair<'_>, opts: &Options) -> Record {
-    // Warm-up: each side until it has run for a tenth of the budget (at least 3 calls), which
-    // also estimates its time per iteration.
-    let warm = opts.budget / 10;
-    let estimate = |side: &mut Timed<'_>| {
-        let (mut calls, mut spent, mut last) = (0u32, Duration::ZERO, f64::INFINITY);
-        while calls < 3 || spent < warm {
-            let d = side(1);
-            last = last.min(per_iter(d, 1));
-            spent += d.max(Duration::from_nanos(1));
-            calls += 1;
-            if calls > 1_000_000 {
-                break;
-            }
+/// Busy-waits until [`now`] has advanced by `d`, and returns how far it advanced.
+fn spin_for(d: Duration) -> Duration {
+    let t0 = now();
+    let mut x = 0u64;
+    loop {
+        for _ in 0..64 {
+            x = std::hint::black_box(x.wrapping_mul(6364136223846793005).wrapping_add(1));
         }
-        last
-    };
-    let t_fast = estimate(&mut pair.fast_fn);
-    let t_slow = estimate(&mut pair.slow_fn);
+        let spent = now().saturating_sub(t0);
+        if spent >= d {
+            return spent;
+        }
+    }
+}
+
+/// Estimates a side's mean time per iteration: batches of 1, 2, 4, ... iterations until one
+/// batch lasts `sample` and the side has run for `warm` in all. The mean, not the fastest
+/// call, because one iteration's cost may vary (a belief update depends on the support it
+/// starts from), and a sample sized from the fastest one would run for seconds.
+fn mean_per_iter(side: &mut Timed<'_>, sample: Duration, warm: Duration) -> f64 {
+    let (mut n, mut spent) = (1u64, Duration::ZERO);
+    loop {
+        let d = side(n).max(Duration::from_nanos(1));
+        spent += d;
+        if (d >= sample && spent >= warm) || n >= 1 << 40 {
+            return per_iter(d, n);
+        }
+        if d < sample {
+            n = n.saturating_mul(2);
+        }
+    }
+}
+
+/// Measures one pair: a warm-up of each side, then rounds that time both, alternating which
+/// goes first, until the budget is spent (counted on [`now`]'s clock, at least `min_rounds`
+/// and at most `max_rounds` rounds).
+pub fn measure(pair: &mut Pair<'_>, opts: &Options) -> Record {
+    let warm = opts.budget / 10;
+    let t_fast = mean_per_iter(&mut pair.fast_fn, opts.sample, warm);
+    let t_slow = mean_per_iter(&mut pair.slow_fn, opts.sample, warm);
     let n_fast = iterations_for(t_fast, opts.sample);
     let n_slow = iterations_for(t_slow, opts.sample);
-    let run_fast = ((n_fast as f64 * opts.slowdown).round() as u64).max(1);
-    let round_ns = run_fast as f64 * t_fast + n_slow as f64 * t_slow;
-    let rounds =
-        ((opts.budget.as_secs_f64() * 1e9 / round_ns) as usize).clamp(opts.min_rounds, opts.max_rounds);
-    let mut out = Vec::with_capacity(rounds);
-    for r in 0..rounds {
+    // A slowdown costs real time on the same clock, whatever the iteration count: after each
+    // sample of the fast side, the thread spins for (slowdown - 1) times what the sample took.
+    let slowed = |d: Duration| {
+        if opts.slowdown > 1.0 { d + spin_for(d.mul_f64(opts.slowdown - 1.0)) } else { d }
+    };
+    let mut out = Vec::with_capacity(opts.max_rounds);
+    let mut spent = Duration::ZERO;
+    let mut r = 0;
+    while r < opts.max_rounds && (r < opts.min_rounds || spent < opts.budget) {
         let (f, s) = if r % 2 == 0 {
-            let f = (pair.fast_fn)(run_fast);
+            let f = slowed((pair.fast_fn)(n_fast));
             (f, (pair.slow_fn)(n_slow))
         } else {
             let s = (pair.slow_fn)(n_slow);
-            ((pair.fast_fn)(run_fast), s)
+            (slowed((pair.fast_fn)(n_fast)), s)
         };
+        spent += f + s;
         out.push([per_iter(f, n_fast), per_iter(s, n_slow)]);
+        r += 1;
     }
     Record {
         fast: pair.fast.clone(),
@@ -327,9 +352,10 @@ mod tests {
     }
 
     /// Two sides with a known cost in counted units (not time): the record's iteration
-    /// counts, alternation and slowdown are checked through how often each side ran.
+    /// counts and alternation are checked through how often each side ran; the slowdown is
+    /// real time spun on the clock after each fast sample.
     #[test]
-    fn rounds_alternate_and_the_slowdown_runs_more_fast_iterations() {
+    fn rounds_alternate_and_the_slowdown_adds_its_share_of_the_fast_sides_time() {
         use std::cell::RefCell;
         let log = RefCell::new(Vec::new());
         let unit = Duration::from_micros(10);
@@ -351,14 +377,40 @@ mod tests {
         // 5 ms samples: 500 iterations of 10 µs, 125 of 40 µs.
         assert_eq!(r.iters, [500, 125]);
         for [f, s] in &r.rounds {
-            // The fast side ran 750 iterations, reported as 500: 1.5 times its cost.
-            assert!((f - 15_000.0).abs() < 1e-6, "{f}");
+            // 500 iterations of 10 µs, then half their 5 ms spun: 1.5 times the cost (the
+            // spin may overshoot by a scheduler tick at most).
+            assert!((15_000.0..15_000.0 * 1.2).contains(f), "{f}");
             assert!((s - 40_000.0).abs() < 1e-6, "{s}");
         }
         let log = log.borrow();
-        let timed: Vec<char> = log.iter().filter(|(_, n)| *n > 1).map(|(c, _)| *c).collect();
-        assert_eq!(timed, ['f', 's', 's', 'f', 'f', 's', 's', 'f']);
-        assert!(log.iter().filter(|(c, n)| *c == 'f' && *n > 1).all(|(_, n)| *n == 750));
+        // The warm-up's batches come first; the last eight calls are the four rounds.
+        let rounds = &log[log.len() - 8..];
+        let order: Vec<char> = rounds.iter().map(|(c, _)| *c).collect();
+        assert_eq!(order, ['f', 's', 's', 'f', 'f', 's', 's', 'f']);
+        assert!(rounds.iter().all(|&(c, n)| n == if c == 'f' { 500 } else { 125 }));
+    }
+
+    /// A side whose iterations alternate between 1 µs and 99 µs (a belief update is cheap or
+    /// dear by its support): the sample is sized from the mean, 50 µs, so a round stays near
+    /// 5 ms instead of the 0.5 s that sizing from the cheapest call would give.
+    #[test]
+    fn a_side_of_uneven_cost_is_sized_from_its_mean() {
+        let mut k = 0u64;
+        let uneven = move |n: u64| {
+            let mut d = Duration::ZERO;
+            for _ in 0..n {
+                d += Duration::from_micros(if k.is_multiple_of(2) { 1 } else { 99 });
+                k += 1;
+            }
+            d
+        };
+        let mut pair = Pair::timed("fast", "slow", Box::new(uneven), Box::new(Duration::from_micros));
+        let opts = Options { min_rounds: 3, max_rounds: 50, ..Options::default() };
+        let r = measure(&mut pair, &opts);
+        assert!((90..=110).contains(&r.iters[0]), "{:?}", r.iters);
+        assert_eq!(r.iters[1], 5000);
+        // The budget of 2.5 s in rounds of about 10 ms is more than 50: the cap holds.
+        assert_eq!(r.rounds.len(), 50);
     }
 
     #[test]

@@ -279,8 +279,11 @@ pub fn stock_lstm_actor(batch: usize) -> Step {
     })
 }
 
+/// Builds one bench's step.
+pub type Build = fn() -> Step;
+
 /// Every bench of `train.rs`, by criterion id, in the order they run.
-pub fn all() -> Vec<(&'static str, fn() -> Step)> {
+pub fn all() -> Vec<(&'static str, Build)> {
     vec![
         ("train/a2c_lstm_update", a2c_lstm_update),
         ("train/a2c_lstm_iteration", a2c_lstm_iteration),
