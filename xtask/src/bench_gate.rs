@@ -17,7 +17,8 @@
 //! (`isa::selected`: the CPU's best, or what `FINGER_SIMD` forces). A path's floors are set
 //! from repeated gate runs recorded with `--runs N --record FILE` under
 //! `docs/results/bench-gate/`; a test checks every floor against every record: no recorded
-//! run may come near failing, and every recorded run slowed by 30 % must fail.
+//! run may come near failing, and where a floor is marked `tight`, every recorded run slowed
+//! by 30 % must fail it, as must the real slowed runs (`--slowdown 1.3`) recorded beside them.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -73,10 +74,21 @@ pub(crate) struct Floor {
     pub(crate) min_ratio: f64,
     #[serde(default)]
     pub(crate) min_ratio_by_isa: BTreeMap<String, f64>,
+    /// The paths on which the floor sits close enough under the recorded spread that a fast
+    /// side 30 % slower fails in every recorded run ([`CAUGHT_SLOWDOWN`]); a test holds it to
+    /// that. A pair
+    /// whose ratio differs between machines by more than that cannot have such a floor
+    /// without failing the slower machine, and says so in `why`.
+    #[serde(default)]
+    pub(crate) tight: Vec<String>,
     pub(crate) why: String,
 }
 
 impl Floor {
+    pub(crate) fn tight_on(&self, isa: &str) -> bool {
+        self.tight.iter().any(|t| t == isa)
+    }
+
     pub(crate) fn min_ratio_for(&self, isa: &str) -> f64 {
         self.min_ratio_by_isa.get(isa).copied().unwrap_or(self.min_ratio)
     }
@@ -105,6 +117,15 @@ pub(crate) fn read_floors(path: &Path) -> Result<Floors> {
             );
         }
         ensure!(f.min_ratio > 0.0, "{}: floor {} / {} is not positive", path.display(), f.fast, f.slow);
+        for key in &f.tight {
+            ensure!(
+                f.min_ratio_by_isa.contains_key(key),
+                "{}: floor {} / {} is tight on {key:?} but has no floor of its own there",
+                path.display(),
+                f.fast,
+                f.slow
+            );
+        }
     }
     Ok(floors)
 }
@@ -241,33 +262,26 @@ pub fn run(args: &GateArgs) -> Result<()> {
         if args.runs > 1 {
             println!("run {} of {}", run + 1, args.runs);
         }
-        println!(
-            "{:<26} {:<28} {:>7} {:>7} {:>7} {:>6}  path",
-            "fast", "slow", "low", "median", "high", "floor"
-        );
-        for f in &floors.floors {
-            let Some(e) = estimates.iter().find(|e| e.fast == f.fast && e.slow == f.slow) else {
-                failed.push(format!("{} against {} did not run", f.fast, f.slow));
-                continue;
-            };
-            let floor = f.min_ratio_for(path_in_use.name());
-            let bad = fails(e, floor);
-            println!(
-                "{:<26} {:<28} {:>6.2}x {:>6.2}x {:>6.2}x {:>5.2}x  {:<7} {}",
-                f.fast,
-                f.slow,
-                e.lo,
-                e.median,
-                e.hi,
-                floor,
-                path_in_use.name(),
-                if bad { "BELOW" } else { "ok" }
-            );
-            if bad {
-                failed.push(format!(
-                    "{} is {:.2}x faster than {} on {cpu}, path {path_in_use}: the 95% interval [{:.2}, {:.2}] over {} rounds lies below the floor {floor} ({})",
-                    f.fast, e.median, f.slow, e.lo, e.hi, e.rounds, f.why
-                ));
+        let below = report(&floors, &estimates, path_in_use.name());
+        if !below.is_empty() {
+            // The spread between processes is wider than the interval inside one (a process's
+            // memory layout moves some ratios by 10-30 %, docs/results/bench-gate.md): a pair
+            // fails only if a second measurement, in fresh processes, puts it below again.
+            println!("{} below the floor: measuring again in fresh processes to confirm", below.len());
+            let again = measure_once(args)?;
+            let confirmed = report(&floors, &again, path_in_use.name());
+            for (f, e) in below {
+                if let Some((_, e2)) = confirmed.iter().find(|(f2, _)| f2.fast == f.fast && f2.slow == f.slow)
+                {
+                    let floor = f.min_ratio_for(path_in_use.name());
+                    failed.push(match (e, e2) {
+                        (Some(e), Some(e2)) => format!(
+                            "{} is {:.2}x and {:.2}x faster than {} on {cpu}, path {path_in_use}: both 95% intervals, [{:.2}, {:.2}] and [{:.2}, {:.2}], lie below the floor {floor} ({})",
+                            f.fast, e.median, e2.median, f.slow, e.lo, e.hi, e2.lo, e2.hi, f.why
+                        ),
+                        _ => format!("{} against {} did not run", f.fast, f.slow),
+                    });
+                }
             }
         }
         runs.push(estimates);
@@ -297,6 +311,37 @@ pub fn run(args: &GateArgs) -> Result<()> {
     }
     println!("benchmark gate passed ({} ratios, {} runs)", floors.floors.len(), args.runs);
     Ok(())
+}
+
+/// Prints one measurement against the floors and returns the pairs below theirs (with their
+/// estimate, or none for a pair that did not run).
+fn report<'f>(floors: &'f Floors, estimates: &[Estimate], path: &str) -> Vec<(&'f Floor, Option<Estimate>)> {
+    println!("{:<26} {:<28} {:>7} {:>7} {:>7} {:>6}  path", "fast", "slow", "low", "median", "high", "floor");
+    let mut below = Vec::new();
+    for f in &floors.floors {
+        let Some(e) = estimates.iter().find(|e| e.fast == f.fast && e.slow == f.slow) else {
+            println!("{:<26} {:<28} did not run", f.fast, f.slow);
+            below.push((f, None));
+            continue;
+        };
+        let floor = f.min_ratio_for(path);
+        let bad = fails(e, floor);
+        println!(
+            "{:<26} {:<28} {:>6.2}x {:>6.2}x {:>6.2}x {:>5.2}x  {:<7} {}",
+            f.fast,
+            f.slow,
+            e.lo,
+            e.median,
+            e.hi,
+            floor,
+            path,
+            if bad { "BELOW" } else { "ok" }
+        );
+        if bad {
+            below.push((f, Some(e.clone())));
+        }
+    }
+    below
 }
 
 /// A Markdown table of a recording's spread against the floors of its path: the lowest,
@@ -330,7 +375,12 @@ pub(crate) fn spread_table(rec: &Recording, floors: &Floors) -> String {
             floor,
             100.0 * (1.0 - floor / lo),
             hi / CAUGHT_SLOWDOWN,
-            if hi / CAUGHT_SLOWDOWN < floor { "caught" } else { "NOT caught" }
+            match (hi / CAUGHT_SLOWDOWN < floor, f.tight_on(&rec.path)) {
+                (true, true) => "caught; tight",
+                (true, false) => "caught",
+                (false, true) => "NOT caught, yet marked tight",
+                (false, false) => "not caught; not tight",
+            }
         );
     }
     s
@@ -395,29 +445,37 @@ mod tests {
         assert!(fails(&e, 3.2));
     }
 
-    /// Every recording under `docs/results/bench-gate/` against the floors of its path: the
-    /// floors must be low enough that no recorded run came near failing (every interval's low
-    /// end above the floor) and high enough that every recorded run, 30 % slower, fails (the
-    /// interval's high end over 1.3 below the floor). A path with a recording needs at least
-    /// ten runs, and a per-path floor for every pair it recorded.
+    /// Every recording under `docs/results/bench-gate/` against the floors of its path. No
+    /// recorded run may come near failing: every interval's low end lies above the floor. A
+    /// tight floor must also catch each recorded run slowed by 30 % (the interval's high end
+    /// over 1.3 lies below it). A recorded path needs ten runs, a floor of its own for every
+    /// pair, at least one tight floor, and a recording of real slowed runs beside it.
     #[test]
-    fn every_floor_lets_each_recorded_run_pass_and_catches_it_30_percent_slower() {
+    fn every_floor_lets_each_recorded_run_pass_and_a_tight_one_catches_it_30_percent_slower() {
         let floors = floors();
         let dir = root().join("docs/results/bench-gate");
-        let mut n_files = 0;
+        let (mut paths, mut slowed_paths) = (Vec::new(), Vec::new());
         for entry in std::fs::read_dir(&dir).unwrap().flatten() {
             let p = entry.path();
             if p.extension().is_none_or(|x| x != "json") {
                 continue;
             }
-            n_files += 1;
             let rec: Recording = serde_json::from_str(&std::fs::read_to_string(&p).unwrap()).unwrap();
             if rec.slowdown > 1.0 {
                 slowed_runs_fail(&p, &rec, &floors);
+                slowed_paths.push(rec.path.clone());
                 continue;
             }
+            paths.push(rec.path.clone());
             assert!(rec.runs.len() >= MIN_RECORDED_RUNS, "{}: {} runs", p.display(), rec.runs.len());
             for f in &floors.floors {
+                assert!(
+                    f.min_ratio_by_isa.contains_key(&rec.path),
+                    "{} / {} has no floor of its own for {}, which is recorded",
+                    f.fast,
+                    f.slow,
+                    rec.path
+                );
                 let floor = f.min_ratio_for(&rec.path);
                 let mut seen = 0;
                 for e in rec.runs.iter().flatten().filter(|e| e.fast == f.fast && e.slow == f.slow) {
@@ -431,8 +489,9 @@ mod tests {
                         e.lo
                     );
                     assert!(
-                        fails(&Estimate { hi: e.hi / CAUGHT_SLOWDOWN, ..e.clone() }, floor),
-                        "{}: {} / {}: 30 % slower, a recorded run would read up to {:.2}, above the floor {floor}",
+                        !f.tight_on(&rec.path)
+                            || fails(&Estimate { hi: e.hi / CAUGHT_SLOWDOWN, ..e.clone() }, floor),
+                        "{}: {} / {}: 30 % slower, a recorded run would read up to {:.2}, above the tight floor {floor}",
                         p.display(),
                         f.fast,
                         f.slow,
@@ -447,24 +506,29 @@ mod tests {
                     f.fast,
                     f.slow
                 );
-                assert!(
-                    f.min_ratio_by_isa.contains_key(&rec.path),
-                    "{} / {} has no floor of its own for {}, which is recorded",
-                    f.fast,
-                    f.slow,
-                    rec.path
-                );
             }
         }
-        assert!(n_files > 0, "no recording in {}", dir.display());
+        assert!(!paths.is_empty(), "no recording in {}", dir.display());
+        for path in &paths {
+            assert!(
+                floors.floors.iter().any(|f| f.tight_on(path)),
+                "no floor is tight on {path}: the gate would catch no 30 % slowdown there"
+            );
+            assert!(slowed_paths.contains(path), "path {path} is recorded but no slowed run of it is");
+        }
     }
 
-    /// A recording made with `--slowdown K`, K at least 1.3: the fast side really ran K times
-    /// the work it reported, and every pair of every run must have failed its floor.
+    /// A recording made with `--slowdown K`, K at most 1.3: the fast side really ran K times
+    /// the work it reported, and every tight pair of every run must have failed its floor.
     fn slowed_runs_fail(p: &Path, rec: &Recording, floors: &Floors) {
-        assert!(rec.slowdown >= CAUGHT_SLOWDOWN, "{}: slowed by only {}", p.display(), rec.slowdown);
+        assert!(
+            rec.slowdown <= CAUGHT_SLOWDOWN + 1e-9,
+            "{}: slowed by {}, more than the gate promises to catch",
+            p.display(),
+            rec.slowdown
+        );
         assert!(!rec.runs.is_empty(), "{}: no runs", p.display());
-        for f in &floors.floors {
+        for f in floors.floors.iter().filter(|f| f.tight_on(&rec.path)) {
             let floor = f.min_ratio_for(&rec.path);
             for e in rec.runs.iter().flatten().filter(|e| e.fast == f.fast && e.slow == f.slow) {
                 assert!(
