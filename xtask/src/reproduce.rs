@@ -46,7 +46,7 @@ pub enum Domain {
     /// The paper's Finger domain: Fig. 2, the results table and Fig. 4.
     #[default]
     Finger,
-    /// RockSample (issue 15): its own learning-curve figure and table.
+    /// RockSample: its own learning-curve figure and table.
     Rocksample,
 }
 
@@ -109,7 +109,7 @@ pub struct ReproduceArgs {
     /// Small budgets (the CI smoke test): every file is written, the numbers mean little.
     #[arg(long)]
     pub(crate) quick: bool,
-    /// Seeds per agent (default: 3, the issue's minimum for every claim, or 2 with --quick).
+    /// Seeds per agent (default: 3, the fewest that every claim is read from, or 2 with --quick).
     #[arg(long)]
     pub(crate) seeds: Option<u64>,
     /// Threads to keep busy (default: the machine's cores).
@@ -767,7 +767,7 @@ mod tests {
 
     #[test]
     fn the_experiments_binary_is_looked_for_where_cargo_metadata_puts_the_target() {
-        // Issue 12: with CARGO_TARGET_DIR set, every task of a Slurm array looked for
+        // A regression test: with CARGO_TARGET_DIR set, every task of a Slurm array looked for
         // <root>/target/release/experiments, which cargo had never written.
         let scratch = std::env::temp_dir().join("xtask-target-dir-test");
         let target = target_directory(&[("CARGO_TARGET_DIR", scratch.as_os_str())]).unwrap();

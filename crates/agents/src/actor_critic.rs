@@ -6,7 +6,7 @@
 //! they take from here is [`ActorCriticConfig`] (embedded in their configs with
 //! `#[serde(flatten)]`, so a config file still lists these fields beside the algorithm's own)
 //! and [`ActorCriticConfig::at`], the one call that gives an update its learning rate and loss
-//! coefficients. Issue 12 is why: asymmetric A2C once computed the annealed entropy bonus and
+//! coefficients. The reason: asymmetric A2C once computed the annealed entropy bonus and
 //! passed the raw one to its gradient; an update that reads every coefficient from one
 //! [`UpdateCoefs`] has no raw value at hand to pass.
 

@@ -3,7 +3,7 @@
 //! checkpoints, on candle.
 //!
 //! Not a domain crate: it never names `finger-sim`, `belief` or `robot-ur5e`. Its algorithms
-//! ([`a3c`], and the ones of later issues) are generic over `rl_core::Env` and read their
+//! ([`a3c`] and the others) are generic over `rl_core::Env` and read their
 //! inputs through a [`trainer::Features`] source the caller picks; they see observations only
 //! as `f32` rows.
 //!

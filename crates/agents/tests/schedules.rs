@@ -1,4 +1,4 @@
-//! Issue 12: the coefficient that reaches the gradient follows its schedule, for every
+//! The coefficient that reaches the gradient follows its schedule, for every
 //! algorithm that anneals one (A3C's and asymmetric A2C's learning rate and entropy bonus,
 //! DAgger's and DRQN's learning rates, DRQN's ε, which reaches the action choice).
 //!

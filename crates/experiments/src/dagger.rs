@@ -47,7 +47,7 @@ impl Default for DaggerRunConfig {
                 final_eval_episodes: 1000,
                 eval_greedy: true,
             },
-            // The 16-step row's schedule (issue 12, measured in docs/results/dagger.md): its
+            // The 16-step row's schedule (measured in docs/results/dagger.md): its
             // own sampled rollouts and a constant learning rate, which did better for the
             // window than the full-history row's greedy rollouts and decay (0.91 against 0.82
             // mean greedy success at 20 k steps, 0.91 against 0.85 at 30 k, seeds 0 and 1);

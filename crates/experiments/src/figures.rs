@@ -650,7 +650,7 @@ mod tests {
 
     #[test]
     fn every_row_of_fig2_is_told_apart_without_the_legend() {
-        // Issue 12: the history-state critic's light blue passed for the POMDP expert's blue,
+        // A regression test: the history-state critic's light blue passed for the POMDP expert's blue,
         // and dagger-mdp-full-history's brown for the MDP expert's orange.
         for domain in registry::Domain::ALL {
             rows_told_apart(&registry::legend(domain).iter().map(|r| r.name).collect::<Vec<_>>());

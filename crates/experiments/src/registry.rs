@@ -125,7 +125,7 @@ impl Resolved {
 pub enum Domain {
     /// The paper's Finger domain (`finger-sim`).
     Finger,
-    /// RockSample(n, k) (`rock-sample`, issue 15).
+    /// RockSample(n, k) (`rock-sample`).
     #[value(name = "rocksample")]
     RockSample,
 }
@@ -597,9 +597,10 @@ static ASYM_HISTORY_STATE: Entry<AsymHistoryStateConfig> = Entry {
     }],
 };
 
-// RockSample (issue 15): the same agents on a second domain. Their runs are not Finger
+// RockSample: the same agents on a second domain. Their runs are not Finger
 // policies; their rows are RockSample's (its own figure and table, never Fig. 2), and
-// `experiments rocksample-eval RUN` evaluates them. The claims are issue 15's targets.
+// `experiments rocksample-eval RUN` evaluates them. Their claims are targets of ours (against
+// SARSOP and QMDP), not the paper's.
 
 const ROCKSAMPLE: PolicySpec =
     PolicySpec::OtherDomain { domain: "RockSample", eval: "experiments rocksample-eval RUN" };
@@ -782,7 +783,7 @@ mod tests {
 
     #[test]
     fn every_agent_defaults_to_its_validated_recipe() {
-        // Issue 12: `train --agent pomdp-expert` without `--config` trained the authors'
+        // A regression test: `train --agent pomdp-expert` without `--config` trained the authors'
         // schedule, which does not solve the task. The defaults are now the recipe that
         // `configs/full/<agent>.json` spells out, field for field.
         for agent in AGENTS {
@@ -820,7 +821,7 @@ mod tests {
 
     #[test]
     fn every_shipped_config_still_parses() {
-        // The actor-critic fields moved into a flattened core (issue 12); the files keep
+        // The actor-critic fields moved into a flattened core; the files keep
         // their flat form.
         for set in ["full", "quick", "plateau", "ablations", "extensions", "rocksample"] {
             for entry in std::fs::read_dir(configs(set)).unwrap() {

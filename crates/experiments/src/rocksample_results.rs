@@ -99,7 +99,7 @@ pub struct RockRow {
     pub eval_episodes: u64,
     /// Whether the final evaluation was greedy.
     pub eval_greedy: bool,
-    /// Issue 15's target for this row.
+    /// The target this row is measured against.
     pub target: String,
     /// The commits the runs were made at.
     pub commits: Vec<String>,
