@@ -27,6 +27,8 @@ pub const CRATES: &[&str] = &[
     "crates/agents",
     "crates/rock-sample",
     "crates/robot-ur5e",
+    "crates/ur-emulator",
+    "crates/workspace-hack",
     "crates/experiments",
 ];
 
