@@ -374,6 +374,31 @@ fn draw_fig2<DB: DrawingBackend>(
     Ok(())
 }
 
+/// Draws into an RGB buffer of `size` and writes it to `path` as a PNG (8-bit RGB), through
+/// [`durable::write_with`]. Plotters can encode PNG itself, but only through the `image` crate
+/// and a JPEG decoder we would compile for nothing; the `png` crate it would call is ours.
+fn write_png(
+    path: &Path,
+    size: (u32, u32),
+    draw: impl FnOnce(DrawingArea<BitMapBackend<'_>, Shift>) -> Result<()>,
+) -> Result<()> {
+    let mut rgb = vec![0u8; size.0 as usize * size.1 as usize * 3];
+    {
+        let area = BitMapBackend::with_buffer(&mut rgb, size).into_drawing_area();
+        draw(area)?;
+    }
+    durable::write_with(path, |tmp| {
+        let file = std::io::BufWriter::new(std::fs::File::create(tmp)?);
+        let mut encoder = png::Encoder::new(file, size.0, size.1);
+        encoder.set_color(png::ColorType::Rgb);
+        encoder.set_depth(png::BitDepth::Eight);
+        let mut writer = encoder.write_header()?;
+        writer.write_image_data(&rgb)?;
+        writer.finish()?;
+        Ok(())
+    })
+}
+
 /// Draws Fig. 2 to `<stem>.png` and `<stem>.svg`.
 pub fn fig2(stem: &Path, title: &str, agents: &[AgentCurves], references: &[Reference]) -> Result<()> {
     learning_curves(stem, title, &SUCCESS_AXIS, agents, references)
@@ -390,9 +415,7 @@ pub fn learning_curves(
 ) -> Result<()> {
     register_font();
     let size = (1400, 900);
-    durable::write_with(&stem.with_extension("png"), |png| {
-        draw_fig2(BitMapBackend::new(png, size).into_drawing_area(), title, axis, agents, references)
-    })?;
+    write_png(&stem.with_extension("png"), size, |area| draw_fig2(area, title, axis, agents, references))?;
     durable::write_with(&stem.with_extension("svg"), |svg| {
         draw_fig2(SVGBackend::new(svg, size).into_drawing_area(), title, axis, agents, references)
     })
@@ -545,9 +568,7 @@ pub fn fig4(stem: &Path, title: &str, panels: &[BeliefPanel]) -> Result<()> {
     register_font();
     let cols = panels.len().clamp(1, 4) as u32;
     let size = (cols * 430 + 150, 520 * (panels.len() as u32).div_ceil(cols).max(1) + 90);
-    durable::write_with(&stem.with_extension("png"), |png| {
-        draw_fig4(BitMapBackend::new(png, size).into_drawing_area(), title, panels)
-    })?;
+    write_png(&stem.with_extension("png"), size, |area| draw_fig4(area, title, panels))?;
     durable::write_with(&stem.with_extension("svg"), |svg| {
         draw_fig4(SVGBackend::new(svg, size).into_drawing_area(), title, panels)
     })
