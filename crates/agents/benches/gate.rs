@@ -9,44 +9,25 @@ use bench_pair::Pair;
 #[allow(dead_code)]
 mod steps;
 
+/// The gated pairs, as (fast, reference) ids of `steps::all()`, the table criterion's
+/// `train.rs` times one by one; the floors in `bench-floors.json` use the same ids.
+const PAIRS: [(&str, &str); 5] = [
+    ("train/a2c_lstm_update", "stock/a2c_lstm_update"),
+    ("train/bc_lstm_update", "stock/bc_lstm_update"),
+    ("train/belief_mlp_update", "stock/belief_mlp_update"),
+    ("infer/lstm_actor_b16", "stock/lstm_actor_b16"),
+    ("infer/lstm_actor_b1", "stock/lstm_actor_b1"),
+];
+
 fn main() {
     steps::single_threaded_setup();
     eprintln!("agents gate on {}", isa::describe());
-    let step = |f: fn() -> steps::Step| {
-        let mut s = f();
-        move || s()
+    let table = steps::all();
+    let build = |id: &str| {
+        let (_, build) = table.iter().find(|(name, _)| *name == id).unwrap_or_else(|| panic!("no step {id}"));
+        let mut step = build();
+        move || step()
     };
-    let pairs = vec![
-        Pair::calls(
-            "train/a2c_lstm_update",
-            "stock/a2c_lstm_update",
-            step(steps::a2c_lstm_update),
-            step(steps::stock_a2c_lstm_update),
-        ),
-        Pair::calls(
-            "train/bc_lstm_update",
-            "stock/bc_lstm_update",
-            step(|| steps::bc_lstm_update(agents::nn::HeadRows::Last)),
-            step(|| steps::stock_bc_lstm_update(agents::nn::HeadRows::Last)),
-        ),
-        Pair::calls(
-            "train/belief_mlp_update",
-            "stock/belief_mlp_update",
-            step(steps::belief_mlp_update),
-            step(steps::stock_belief_mlp_update),
-        ),
-        Pair::calls(
-            "infer/lstm_actor_b16",
-            "stock/lstm_actor_b16",
-            step(|| steps::lstm_actor(16)),
-            step(|| steps::stock_lstm_actor(16)),
-        ),
-        Pair::calls(
-            "infer/lstm_actor_b1",
-            "stock/lstm_actor_b1",
-            step(|| steps::lstm_actor(1)),
-            step(|| steps::stock_lstm_actor(1)),
-        ),
-    ];
+    let pairs = PAIRS.iter().map(|&(fast, slow)| Pair::calls(fast, slow, build(fast), build(slow))).collect();
     bench_pair::main(env!("CARGO_PKG_NAME"), pairs);
 }

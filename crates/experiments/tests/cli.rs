@@ -4,6 +4,10 @@
 //! run and moves a foreign one aside (a run of another binary's commit included), `eval` prints
 //! its one JSON line, and the binary reports the label its build script recorded.
 
+mod common;
+
+use common::{curve_without_wall, final_eval, manifest};
+
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};
@@ -79,30 +83,8 @@ fn print_threads_reports_the_worker_count() {
     std::fs::remove_dir_all(&d).unwrap();
 }
 
-/// The curve without its wall-clock column, line by line.
-fn curve_without_wall(dir: &Path) -> Vec<String> {
-    let text = std::fs::read_to_string(dir.join("curve.csv")).unwrap();
-    text.lines()
-        .map(|l| {
-            let mut f: Vec<&str> = l.split(',').collect();
-            f.remove(1);
-            f.join(",")
-        })
-        .collect()
-}
-
 fn data_rows(dir: &Path) -> usize {
     std::fs::read_to_string(dir.join("curve.csv")).map_or(0, |t| t.matches('\n').count().saturating_sub(1))
-}
-
-fn manifest(dir: &Path) -> serde_json::Value {
-    serde_json::from_str(&std::fs::read_to_string(dir.join("manifest.json")).unwrap()).unwrap()
-}
-
-fn final_eval(dir: &Path) -> serde_json::Value {
-    let m = manifest(dir);
-    assert_eq!(m["status"], "complete");
-    m["final_eval"].clone()
 }
 
 #[test]

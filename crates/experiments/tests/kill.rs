@@ -11,6 +11,10 @@
 //! issues: it resumes an unfinished run, and moves aside a directory killed before its
 //! manifest existed.
 
+mod common;
+
+use common::{curve_without_wall, final_eval};
+
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
@@ -83,25 +87,6 @@ fn check_whole(dir: &Path, kill: usize) {
     if curve.is_file() {
         experiments::curve::read(&curve).unwrap_or_else(|e| panic!("kill {kill}: {e:#}"));
     }
-}
-
-/// The curve without its wall-clock column.
-fn curve_without_wall(dir: &Path) -> Vec<String> {
-    let text = std::fs::read_to_string(dir.join("curve.csv")).unwrap();
-    text.lines()
-        .map(|l| {
-            let mut f: Vec<&str> = l.split(',').collect();
-            f.remove(1);
-            f.join(",")
-        })
-        .collect()
-}
-
-fn final_eval(dir: &Path) -> serde_json::Value {
-    let m: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.join("manifest.json")).unwrap()).unwrap();
-    assert_eq!(m["status"], "complete");
-    m["final_eval"].clone()
 }
 
 /// The final checkpoint's bytes, with the wall time it records set to zero.

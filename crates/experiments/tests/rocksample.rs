@@ -3,6 +3,10 @@
 //! full history), `rocksample-eval` prints the discounted return of every run, and a DAgger
 //! agent refuses an expert of the other kind or of another instance.
 
+mod common;
+
+use common::manifest;
+
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
@@ -45,10 +49,6 @@ const DAGGER: &str = r#"{
   "run": {"env_steps": 600, "eval_every": 300, "eval_episodes": 5, "final_eval_episodes": 10},
   "dagger": {"hidden": 8, "head_hidden": [8], "episodes_per_iter": 4, "max_updates_per_iter": 2, "batch_size": 4}
 }"#;
-
-fn manifest(dir: &Path) -> serde_json::Value {
-    serde_json::from_str(&std::fs::read_to_string(dir.join("manifest.json")).unwrap()).unwrap()
-}
 
 fn discounted(dir: &Path) -> serde_json::Value {
     let o = ok(run(&["rocksample-eval", dir.to_str().unwrap(), "--episodes", "20"]));

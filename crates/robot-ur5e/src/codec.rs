@@ -1286,20 +1286,4 @@ mod tests {
         assert!(matches!(err, EncodeError::ValueType { index: 0, .. }));
         assert_eq!(out, vec![9]);
     }
-
-    #[test]
-    fn this_module_does_no_io_and_reads_no_clock() {
-        let src = include_str!("codec.rs");
-        let forbidden = [
-            concat!("std::", "net"),
-            concat!("std::", "time"),
-            concat!("Instant", "::now"),
-            concat!("std::", "thread"),
-            concat!("std::", "fs"),
-            concat!("std::", "{"),
-        ];
-        for forbidden in forbidden {
-            assert!(!src.contains(forbidden), "codec.rs mentions {forbidden}");
-        }
-    }
 }

@@ -230,19 +230,7 @@ pub fn parse_control_script(text: &str) -> Option<ControlScriptConfig> {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    fn cfg() -> ControlScriptConfig {
-        ControlScriptConfig {
-            origin: [-0.5, -0.5, 0.2, 0.0, 3.0, 0.0],
-            axis: [0.0, 1.0, 0.0],
-            cell_m: 0.02,
-            n_cells: 41,
-            limits: MotionLimits { speed: 0.05, accel: 0.5, stop_decel: 2.0 },
-            register_offset: 24,
-            watchdog_hz: 10.0,
-            tool: None,
-        }
-    }
+    use crate::track::tests::cfg;
 
     #[test]
     fn the_script_is_one_balanced_program() {

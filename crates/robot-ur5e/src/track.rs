@@ -147,10 +147,11 @@ impl ControlScriptConfig {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
 
-    fn cfg() -> ControlScriptConfig {
+    /// A valid track of 41 cells, 2 cm apart, along y; `control`'s tests use it too.
+    pub(crate) fn cfg() -> ControlScriptConfig {
         ControlScriptConfig {
             origin: [-0.5, -0.5, 0.2, 0.0, 3.0, 0.0],
             axis: [0.0, 1.0, 0.0],

@@ -36,8 +36,9 @@ fn the_library_uses_no_anyhow_and_no_thread_rng() {
 #[test]
 fn codec_and_session_deny_sockets_clocks_threads_and_files() {
     // The sans-IO rule is clippy's (`disallowed_types` / `disallowed_methods`, listed in the
-    // crate's clippy.toml); this only checks that the two modules keep it denied. Each module
-    // also scans its own text for `std::net`, `std::time`, `std::thread` and `std::fs`.
+    // crate's clippy.toml); this checks that the two modules keep it denied, and scans their
+    // text for `std::net`, `std::time`, `std::thread`, `std::fs`, grouped `std::{…}` imports
+    // (which a scan for full paths would miss) and `Instant::now`.
     let src = Path::new(env!("CARGO_MANIFEST_DIR")).join("src");
     let config = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("clippy.toml")).unwrap();
     for name in [
@@ -64,6 +65,7 @@ fn codec_and_session_deny_sockets_clocks_threads_and_files() {
             let path = format!("std::{forbidden}");
             assert!(!text.contains(&path), "{module} names {path}");
         }
+        assert!(!text.contains(concat!("Instant", "::now")), "{module} reads the clock");
     }
 }
 

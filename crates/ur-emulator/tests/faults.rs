@@ -18,19 +18,6 @@ use ur_emulator::{EmulatorFinger, EmulatorHandle};
 /// Slow enough that a one-cell move lasts about a second.
 const SLOW: MotionLimits = MotionLimits { speed: 0.02, accel: 0.1, stop_decel: 5.0 };
 
-/// A seed whose start cell is next to cell 20, where the emulator's arm starts, so that the
-/// reset of a slow environment is one cell.
-fn seed_starting_near_the_middle() -> u64 {
-    let mut sim = finger_sim::FingerEnv::new();
-    (0..10_000u64)
-        .find(|&s| {
-            sim.reset(Some(s)).unwrap();
-            let st = sim.state();
-            st.cart == 21 && st.bumps.left > 23
-        })
-        .unwrap()
-}
-
 fn wait_until(what: &str, timeout: Duration, f: impl Fn() -> bool) {
     let t0 = Instant::now();
     while !f() {
@@ -53,7 +40,7 @@ fn connection_dropped_mid_move_stops_the_arm_and_reconnect_works() {
     let emu = emulator();
     let h = emu.handle();
     let mut env = common::env(&emu, EmulatorFinger::new(h.clone()), SLOW);
-    let seed = seed_starting_near_the_middle();
+    let seed = common::seed_next_to_home();
     env.reset(Some(seed)).unwrap();
     during_step(&h, Duration::from_millis(300), |h| h.drop_connections());
     let err = env.step(Action::RightSoft.index()).unwrap_err();
@@ -82,7 +69,7 @@ fn a_protective_stop_aborts_the_episode_and_blocks_motion_until_unlocked() {
     let emu = emulator();
     let h = emu.handle();
     let mut env = common::env(&emu, EmulatorFinger::new(h.clone()), SLOW);
-    let seed = seed_starting_near_the_middle();
+    let seed = common::seed_next_to_home();
     env.reset(Some(seed)).unwrap();
     during_step(&h, Duration::from_millis(300), |h| h.protective_stop());
     let err = env.step(Action::RightSoft.index()).unwrap_err();

@@ -40,18 +40,6 @@ fn wait_until(what: &str, timeout: Duration, f: impl Fn() -> bool) {
     }
 }
 
-/// A seed whose start cell is 21, next to cell 20 where the emulator's arm starts.
-fn seed_next_to_home() -> u64 {
-    let mut sim = finger_sim::FingerEnv::new();
-    (0..10_000u64)
-        .find(|&s| {
-            sim.reset(Some(s)).unwrap();
-            let st = sim.state();
-            st.cart == 21 && st.bumps.left > 23
-        })
-        .unwrap()
-}
-
 /// Runs `fault` on the emulator `after` from now, and returns when it ran (emulator time, s).
 fn fault_after(
     h: &EmulatorHandle,
@@ -131,7 +119,7 @@ fn fault_mid_move(fault: impl FnOnce(&EmulatorHandle) + Send + 'static) -> (Robo
     let emu = emulator();
     let h = emu.handle();
     let mut env = common::env(&emu, EmulatorFinger::new(h.clone()), SLOW);
-    env.reset(Some(seed_next_to_home())).unwrap();
+    env.reset(Some(common::seed_next_to_home())).unwrap();
     let injected = fault_after(&h, Duration::from_millis(300), fault);
     let err = env.step(Action::RightSoft.index()).unwrap_err();
     let detected_s = h.with_world(|w| w.time_s);

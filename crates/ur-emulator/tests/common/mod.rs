@@ -96,3 +96,16 @@ impl Scripted {
         Action::RightSoft
     }
 }
+
+/// A seed whose start cell is 21, next to cell 20 where the emulator's arm starts, so that
+/// the reset of a slow environment is one cell (with the left bump beyond cell 23).
+pub fn seed_next_to_home() -> u64 {
+    let mut sim = finger_sim::FingerEnv::new();
+    (0..10_000u64)
+        .find(|&s| {
+            rl_core::Env::reset(&mut sim, Some(s)).unwrap();
+            let st = sim.state();
+            st.cart == 21 && st.bumps.left > 23
+        })
+        .unwrap()
+}
