@@ -111,6 +111,7 @@ pub static DRQN: Entry<DrqnAgentConfig> = Entry {
     about: "DRQN on observation-action histories (double-Q, target network, episode replay)",
     domain: Domain::Finger,
     expert: None,
+    defaults: DrqnAgentConfig::default,
     build: build_drqn,
     policy: |c| PolicySpec::History {
         net: c.drqn.q_shape(OBS_DIM, N_ACTIONS).q_net(),
@@ -275,6 +276,7 @@ pub static ASYM_BELIEF: Entry<AsymBeliefConfig> = Entry {
     about: "asymmetric A2C: LSTM actor on histories, MLP critic on the exact belief",
     domain: Domain::Finger,
     expert: None,
+    defaults: AsymBeliefConfig::default,
     build: build_belief,
     policy: |c| asym_policy(&c.asym_a2c),
     rows: &[Row {
@@ -290,6 +292,7 @@ pub static ASYM_STATE: Entry<AsymStateConfig> = Entry {
     about: "asymmetric A2C: LSTM actor on histories, MLP critic on the true state",
     domain: Domain::Finger,
     expert: None,
+    defaults: AsymStateConfig::default,
     build: build_state,
     policy: |c| asym_policy(&c.asym_a2c),
     rows: &[Row {
@@ -305,6 +308,7 @@ pub static ASYM_HISTORY_STATE: Entry<AsymHistoryStateConfig> = Entry {
     about: "asymmetric A2C: LSTM actor on histories, LSTM critic on the history and the true state (Baisero & Amato 2022)",
     domain: Domain::Finger,
     expert: None,
+    defaults: AsymHistoryStateConfig::default,
     build: build_history_state,
     policy: |c| asym_policy(&c.asym_a2c),
     rows: &[Row {

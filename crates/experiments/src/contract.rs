@@ -205,14 +205,14 @@ pub type BuildFn<C> = fn(&C, u64, Option<ExpertRun<'_>>) -> Result<Box<dyn Train
 impl<C: AgentConfig> Entry<C> {
     fn parse(&self, text: Option<&str>, origin: &str) -> Result<C> {
         match text {
-            None => Ok(C::default()),
+            None => Ok((self.defaults)()),
             Some(t) => {
                 let what = || format!("config {origin} for {}", self.name);
                 // The file is read over the defaults field by field, nested objects included, so
                 // that `{"asym_a2c": {"lr": 1e-3}}` keeps the agent's own default for every other
                 // field of `asym_a2c` (the agent's defaults can differ from the section type's).
                 let user: serde_json::Value = serde_json::from_str(t).with_context(what)?;
-                let defaults = serde_json::to_value(C::default()).with_context(what)?;
+                let defaults = serde_json::to_value((self.defaults)()).with_context(what)?;
                 let mut merged = defaults.clone();
                 merge_over(&mut merged, user.clone());
                 serde_json::from_value(merged).map_err(|e| match bad_field::<C>(&defaults, &user) {
@@ -368,6 +368,9 @@ pub struct Entry<C: 'static> {
     /// The agent whose run it imitates (`--expert`), if any: the only place that says whether
     /// it needs `--expert`.
     pub expert: Option<&'static dyn Agent>,
+    /// Its defaults: the config a run gets without `--config`, and the one a config file is
+    /// read over. Agents that share a config type may differ here (their budgets, say).
+    pub defaults: fn() -> C,
     /// Builds its trainer.
     pub build: BuildFn<C>,
     /// Its runs' policy.
@@ -401,7 +404,7 @@ impl<C: AgentConfig> Agent for Entry<C> {
         self.rows
     }
     fn policy_kind(&self) -> PolicyKind {
-        (self.policy)(&C::default()).kind()
+        (self.policy)(&(self.defaults)()).kind()
     }
     fn resolve_with(&self, text: Option<&str>, origin: &str, overrides: &Overrides) -> Result<Resolved> {
         let name = self.name;

@@ -31,7 +31,8 @@ use crate::contract::{AgentConfig, Domain, Entry, ExpertRun, PolicySpec, Row, Ru
 use crate::experts::{self, LoadedExpert};
 
 /// The config of `dagger-pomdp` and `dagger-mdp`. The defaults are the recipe of
-/// `configs/full/dagger-pomdp.json` and `configs/full/dagger-mdp.json`.
+/// `configs/full/dagger-mdp.json`; `dagger-pomdp`'s differs only in its budget
+/// ([`DaggerRunConfig::pomdp`]).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct DaggerRunConfig {
@@ -68,6 +69,19 @@ impl Default for DaggerRunConfig {
     }
 }
 
+impl DaggerRunConfig {
+    /// The recipe of `dagger-pomdp` (`configs/full/dagger-pomdp.json`): the defaults with a
+    /// 70 k-step budget, the smallest at which every committed curve of the POMDP expert's
+    /// imitators has reached its plateau by `stats::plateau` (it starts at 10–31 k; the rule
+    /// wants four more evaluations after that). `dagger-mdp` is still rising at 100 k on some
+    /// seeds, so it keeps the longer budget.
+    pub fn pomdp() -> Self {
+        let mut c = Self::default();
+        c.run.env_steps = 70_000;
+        c
+    }
+}
+
 impl AgentConfig for DaggerRunConfig {
     fn run(&self) -> &RunConfig {
         &self.run
@@ -88,7 +102,8 @@ impl AgentConfig for DaggerRunConfig {
 }
 
 /// The config of `bc-pomdp`: `dagger-pomdp`'s, with `β = 1` at every iteration. The defaults
-/// are the recipe of `configs/full/bc-pomdp.json`: `dagger-pomdp`'s, but for β.
+/// are the recipe of `configs/full/bc-pomdp.json`: `dagger-pomdp`'s ([`DaggerRunConfig::pomdp`]),
+/// but for β.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(transparent)]
 pub struct BcRunConfig(pub DaggerRunConfig);
@@ -98,7 +113,7 @@ const EXPERT_ALWAYS: BetaSchedule = BetaSchedule::Exponential { p: 1.0 };
 
 impl Default for BcRunConfig {
     fn default() -> Self {
-        let mut c = DaggerRunConfig::default();
+        let mut c = DaggerRunConfig::pomdp();
         c.dagger.beta = EXPERT_ALWAYS;
         BcRunConfig(c)
     }
@@ -166,6 +181,7 @@ pub static DAGGER_POMDP: Entry<DaggerRunConfig> = Entry {
     about: "DAgger: LSTM on 16-step histories imitating the belief expert (--expert a pomdp-expert run)",
     domain: Domain::Finger,
     expert: Some(&experts::POMDP_EXPERT),
+    defaults: DaggerRunConfig::pomdp,
     build,
     policy,
     rows: &[
@@ -188,6 +204,7 @@ pub static BC_POMDP: Entry<BcRunConfig> = Entry {
     about: "behaviour cloning: LSTM on 16-step histories fitted to the belief expert's own rollouts, no DAgger (--expert a pomdp-expert run)",
     domain: Domain::Finger,
     expert: Some(&experts::POMDP_EXPERT),
+    defaults: BcRunConfig::default,
     build: |c, seed, run| build(&c.0, seed, run),
     policy: |c| policy(&c.0),
     rows: &[Row {
@@ -203,6 +220,7 @@ pub static DAGGER_MDP: Entry<DaggerRunConfig> = Entry {
     about: "DAgger: LSTM on 16-step histories imitating the full-state expert (--expert an mdp-expert run)",
     domain: Domain::Finger,
     expert: Some(&experts::MDP_EXPERT),
+    defaults: DaggerRunConfig::default,
     build,
     policy,
     rows: &[

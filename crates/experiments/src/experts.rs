@@ -178,6 +178,7 @@ pub static POMDP_EXPERT: Entry<PomdpExpertConfig> = Entry {
     about: "A3C actor-critic on the exact belief (the paper's POMDP expert)",
     domain: Domain::Finger,
     expert: None,
+    defaults: PomdpExpertConfig::default,
     build: build_pomdp,
     policy: |c| expert_policy(ExpertInput::Belief(c.features()), &c.a3c),
     rows: &[Row {
@@ -193,6 +194,7 @@ pub static MDP_EXPERT: Entry<MdpExpertConfig> = Entry {
     about: "A3C actor-critic on the full state (the paper's MDP expert)",
     domain: Domain::Finger,
     expert: None,
+    defaults: MdpExpertConfig::default,
     build: build_mdp,
     policy: |c| expert_policy(ExpertInput::State, &c.a3c),
     rows: &[Row {

@@ -647,6 +647,7 @@ pub static POMDP_EXPERT: Entry<RockPomdpExpertConfig> = Entry {
     about: "RockSample: A3C actor-critic on the exact belief (the POMDP expert)",
     domain: Domain::RockSample,
     expert: None,
+    defaults: RockPomdpExpertConfig::default,
     build: build_pomdp_expert,
     policy: |_| ROCKSAMPLE,
     rows: &[Row {
@@ -662,6 +663,7 @@ pub static MDP_EXPERT: Entry<RockMdpExpertConfig> = Entry {
     about: "RockSample: A3C actor-critic on the full state (the MDP expert)",
     domain: Domain::RockSample,
     expert: None,
+    defaults: RockMdpExpertConfig::default,
     build: build_mdp_expert,
     policy: |_| ROCKSAMPLE,
     rows: &[Row {
@@ -677,6 +679,7 @@ pub static DAGGER_POMDP: Entry<RockDaggerConfig> = Entry {
     about: "RockSample: DAgger, LSTM on histories imitating the belief expert (--expert a rocksample-pomdp-expert run)",
     domain: Domain::RockSample,
     expert: Some(&POMDP_EXPERT),
+    defaults: RockDaggerConfig::default,
     build: build_dagger,
     policy: |_| ROCKSAMPLE,
     rows: &[
@@ -699,6 +702,7 @@ pub static DAGGER_MDP: Entry<RockDaggerConfig> = Entry {
     about: "RockSample: DAgger, LSTM on histories imitating the full-state expert (--expert a rocksample-mdp-expert run)",
     domain: Domain::RockSample,
     expert: Some(&MDP_EXPERT),
+    defaults: RockDaggerConfig::default,
     build: build_dagger,
     policy: |_| ROCKSAMPLE,
     rows: &[
