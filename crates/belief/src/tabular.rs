@@ -5,6 +5,8 @@
 //! columns `o`). [`TabularFilter`] runs `b'(s') ∝ O(o | s', a) Σ_s T(s' | s, a) b(s)` over the
 //! support of `b` only, into buffers sized once, so an update allocates nothing.
 
+use std::ops::Deref;
+
 /// Errors of the tabular model and filter.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[non_exhaustive]
@@ -275,9 +277,12 @@ impl TabularPomdp {
 ///
 /// The belief is a dense probability vector plus the list of its non-zero states; an update
 /// visits only those states and the transitions out of them.
+///
+/// `M` is how the filter holds its model: a borrow (`TabularFilter::new(&model)`) or a shared
+/// owner such as `Arc<TabularPomdp>`, for a filter that lives inside an environment.
 #[derive(Clone, Debug)]
-pub struct TabularFilter<'m> {
-    model: &'m TabularPomdp,
+pub struct TabularFilter<M: Deref<Target = TabularPomdp>> {
+    model: M,
     prob: Vec<f64>,
     support: Vec<u32>,
     scratch: Vec<f64>,
@@ -286,21 +291,41 @@ pub struct TabularFilter<'m> {
     steps: u32,
 }
 
-impl<'m> TabularFilter<'m> {
+impl<M: Deref<Target = TabularPomdp>> TabularFilter<M> {
     /// A filter at the model's start distribution.
-    pub fn new(model: &'m TabularPomdp) -> TabularFilter<'m> {
+    pub fn new(model: M) -> TabularFilter<M> {
         let n = model.n_states();
         let mut f = TabularFilter {
-            model,
             prob: vec![0.0; n],
             support: Vec::with_capacity(n),
             scratch: vec![0.0; n],
             touched: Vec::with_capacity(n),
             seen: vec![false; n],
             steps: 0,
+            model,
         };
-        f.install(model.start().iter().copied().enumerate());
+        f.reset();
         f
+    }
+
+    /// The model.
+    pub fn model(&self) -> &TabularPomdp {
+        &self.model
+    }
+
+    /// Back to the model's start distribution, as a fresh filter. Allocates nothing.
+    pub fn reset(&mut self) {
+        for &s in &self.support {
+            self.prob[s as usize] = 0.0;
+        }
+        self.support.clear();
+        for (s, &p) in self.model.start().iter().enumerate() {
+            if p > 0.0 {
+                self.prob[s] = p;
+                self.support.push(s as u32);
+            }
+        }
+        self.steps = 0;
     }
 
     /// Replaces the belief with `belief` (one value per state, normalised here).
@@ -338,7 +363,7 @@ impl<'m> TabularFilter<'m> {
     /// `b'(s') ∝ O(o | s', a) Σ_s T(s' | s, a) b(s)`. On an impossible observation (every
     /// term zero) the belief is left unchanged and a typed error is returned.
     pub fn update(&mut self, action: usize, observation: usize) -> Result<(), TabularError> {
-        let model = self.model;
+        let model: &TabularPomdp = &self.model;
         if action >= model.n_actions() {
             return Err(TabularError::OutOfRange { what: "action", index: action, count: model.n_actions() });
         }

@@ -9,7 +9,9 @@ mod common;
 
 use std::sync::OnceLock;
 
-use belief::{BeliefError, FingerBelief, FingerTables, Kernel, N_CELLS, ReferenceFilter, TabularFilter};
+use belief::{
+    BeliefError, FingerBelief, FingerTables, Kernel, N_CELLS, ReferenceFilter, TabularFilter, TabularPomdp,
+};
 use common::{Transition, rollout};
 use finger_sim::{Action, FingerObs, N_START_STATES, Theta, legal_pairs};
 use ndarray::Array2;
@@ -90,7 +92,7 @@ fn tables() -> &'static FingerTables {
     TABLES.get_or_init(|| FingerTables::build().unwrap())
 }
 
-fn marginal(tables: &FingerTables, filter: &TabularFilter<'_>) -> Vec<f64> {
+fn marginal(tables: &FingerTables, filter: &TabularFilter<&TabularPomdp>) -> Vec<f64> {
     let mut out = vec![0.0; N_CELLS];
     for &s in filter.support() {
         let (state, _) = tables.state(s as usize).unwrap();

@@ -3,8 +3,8 @@
 //! files whose errors name the line.
 
 use belief::{
-    MAX_POMDP_COUNT, MAX_POMDP_ENTRIES, MAX_POMDP_ROWS, ParseErrorKind, TabularError, TabularFilter, Values,
-    parse_pomdp,
+    MAX_POMDP_COUNT, MAX_POMDP_ENTRIES, MAX_POMDP_ROWS, ParseErrorKind, TabularError, TabularFilter,
+    TabularPomdp, Values, parse_pomdp,
 };
 
 /// Tiger (Kaelbling, Littman and Cassandra, 1998), in the matrix forms.
@@ -70,7 +70,7 @@ R: open-right : 0 : * : * 10
 R: open-right : 1 : * : * -100
 ";
 
-fn check_posterior(filter: &TabularFilter<'_>, left: f64) {
+fn check_posterior(filter: &TabularFilter<&TabularPomdp>, left: f64) {
     assert!((filter.prob(0) - left).abs() < 1e-12, "P(tiger-left) = {}, expected {left}", filter.prob(0));
     assert!((filter.prob(0) + filter.prob(1) - 1.0).abs() < 1e-12);
 }

@@ -67,6 +67,14 @@ pub trait Env {
 
     /// Applies one action.
     fn step(&mut self, action: usize) -> Result<Step<Self::Obs>, Self::Error>;
+
+    /// The discount of the problem's own measure, where it is a discounted return (a POMDP
+    /// from a `.pomdp` file, whose solvers report `Σ γ^t r_t`); `None` where the domain is
+    /// measured otherwise (Finger: the success rate). Evaluation reports the mean discounted
+    /// return with it.
+    fn discount(&self) -> Option<f64> {
+        None
+    }
 }
 
 /// Ground truth only a simulator has: the input of a full-state expert or asymmetric critic.

@@ -120,7 +120,7 @@ fn pomdp_text(m: &RockSample) -> String {
 }
 
 /// The tabular belief marginalised over cells (the fast filter's configuration belief).
-fn configs(m: &RockSample, f: &TabularFilter<'_>) -> (Vec<f64>, f64) {
+fn configs(m: &RockSample, f: &TabularFilter<&TabularPomdp>) -> (Vec<f64>, f64) {
     let mut out = vec![0.0; m.n_configs()];
     for i in 0..n_states(m) - 1 {
         out[i % m.n_configs()] += f.prob(i);
