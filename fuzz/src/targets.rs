@@ -152,7 +152,7 @@ pub fn config(data: &[u8]) {
     let Ok(text) = std::str::from_utf8(rest) else { return };
     let pick = usize::from(selector) % (AGENTS.len() + 2);
     if let Some(agent) = AGENTS.get(pick) {
-        let overrides = Overrides { steps: (selector & 0x40 != 0).then_some(4096), history: None };
+        let overrides = Overrides { steps: (selector & 0x40 != 0).then_some(4096), ..Overrides::default() };
         if let Ok(resolved) = agent.resolve_with(Some(text), "fuzz", &overrides) {
             let _ = resolved.hash();
             let _ = agent.policy(&resolved.json);

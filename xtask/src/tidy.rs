@@ -20,9 +20,10 @@ const ALLOWED: &[(&str, &[&str])] = &[
     ("robot-ur5e", &["rl-core", "finger-sim"]),
     ("ur-emulator", &["rl-core", "finger-sim", "robot-ur5e"]),
     ("ur-tools", &["robot-ur5e", "ur-emulator"]),
-    ("finger-py", &["rl-core", "finger-sim", "belief"]),
+    ("finger-py", &["rl-core", "finger-sim", "belief", "pomdp-env"]),
     ("rock-sample", &["rl-core"]),
     ("pomdp-classics", &[]),
+    ("pomdp-env", &["rl-core", "belief"]),
     (
         "experiments",
         &[
@@ -34,6 +35,7 @@ const ALLOWED: &[(&str, &[&str])] = &[
             "robot-ur5e",
             "ur-emulator",
             "rock-sample",
+            "pomdp-env",
             "workspace-hack",
         ],
     ),

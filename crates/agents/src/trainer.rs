@@ -83,6 +83,9 @@ pub struct EvalStats {
     pub mean_length: f64,
     /// Mean undiscounted return.
     pub mean_return: f64,
+    /// Mean discounted return `Σ γ^t r_t`, for a domain measured by it (its environments
+    /// name `γ`: [`rl_core::Env::discount`]); `None` otherwise.
+    pub mean_discounted_return: Option<f64>,
 }
 
 /// One trainable agent, as the command line drives it.
@@ -215,6 +218,8 @@ pub fn evaluate_batched<E: Env>(
     let mut rngs = Vec::with_capacity(width);
     let mut returns = Vec::with_capacity(width);
     let mut lengths = Vec::with_capacity(width);
+    // The discounted return of each episode and its current `γ^t`.
+    let mut discounted = Vec::with_capacity(width);
     let mut next = 0u64;
     while next < episodes && envs.len() < width {
         let mut env = make_env();
@@ -225,9 +230,12 @@ pub fn evaluate_batched<E: Env>(
         rngs.push(eval_action_rng(seed, next));
         returns.push(0.0f64);
         lengths.push(0u64);
+        discounted.push((0.0f64, 1.0f64));
         next += 1;
     }
+    let gamma = envs.first().and_then(|e| e.discount());
     let (mut successes, mut truncations, mut total_len, mut total_ret) = (0u64, 0u64, 0u64, 0.0f64);
+    let mut total_discounted = 0.0f64;
     let mut actions = vec![0usize; envs.len()];
     while !envs.is_empty() {
         let rows = envs.len();
@@ -242,6 +250,11 @@ pub fn evaluate_batched<E: Env>(
             first[j] = false;
             returns[j] += f64::from(step.reward);
             lengths[j] += 1;
+            if let Some(g) = gamma {
+                let (sum, weight) = &mut discounted[j];
+                *sum += *weight * f64::from(step.reward);
+                *weight *= g;
+            }
             if !step.done() {
                 obs[j] = step.obs;
                 j += 1;
@@ -251,6 +264,7 @@ pub fn evaluate_batched<E: Env>(
             truncations += u64::from(step.truncated);
             total_len += lengths[j];
             total_ret += returns[j];
+            total_discounted += discounted[j].0;
             if next < episodes {
                 obs[j] = envs[j].reset(Some(eval_episode_seed(seed, next))).map_err(AgentsError::env)?;
                 ids[j] = next;
@@ -258,6 +272,7 @@ pub fn evaluate_batched<E: Env>(
                 rngs[j] = eval_action_rng(seed, next);
                 returns[j] = 0.0;
                 lengths[j] = 0;
+                discounted[j] = (0.0, 1.0);
                 next += 1;
                 j += 1;
             } else {
@@ -268,6 +283,7 @@ pub fn evaluate_batched<E: Env>(
                 rngs.swap_remove(j);
                 returns.swap_remove(j);
                 lengths.swap_remove(j);
+                discounted.swap_remove(j);
                 actions.swap_remove(j);
             }
         }
@@ -280,5 +296,6 @@ pub fn evaluate_batched<E: Env>(
         truncations,
         mean_length: total_len as f64 / n,
         mean_return: total_ret / n,
+        mean_discounted_return: gamma.map(|_| total_discounted / n),
     })
 }

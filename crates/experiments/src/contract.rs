@@ -83,15 +83,32 @@ pub trait AgentConfig: Serialize + DeserializeOwned + Default + Clone + Send + S
     fn set_history(&mut self, history: HistoryLen) -> Result<()> {
         bail!("this agent reads no observation-action history, so --history {history:?} does not apply")
     }
+    /// Sets the model file the agent plays (`--domain pomdp:FILE`); agents of a built-in
+    /// domain refuse.
+    fn set_model_file(&mut self, file: &str) -> Result<()> {
+        bail!("this agent plays a built-in domain, so --domain pomdp:{file} does not apply")
+    }
+    /// Reads the files the config names and records what a run must find again (a model
+    /// file's hash), refusing a bad file; called once the overrides are applied. Agents that
+    /// read no file have nothing to do.
+    fn bind_files(&mut self) -> Result<()> {
+        Ok(())
+    }
 }
 
+/// The curve column and manifest metric of an evaluation's mean discounted return
+/// `Σ γ^t r_t`, for the domains measured by it.
+pub const DISCOUNTED_RETURN: &str = "eval/discounted_return";
+
 /// Command-line overrides applied over a config file.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[derive(Clone, Debug, Default, PartialEq)]
 pub struct Overrides {
     /// `--steps`: the step budget.
     pub steps: Option<u64>,
     /// `--history`: the history the agent reads.
     pub history: Option<HistoryLen>,
+    /// `--domain pomdp:FILE`: the model file, absolute.
+    pub model_file: Option<String>,
 }
 
 /// A config after parsing, overriding and validation.
@@ -122,17 +139,30 @@ pub enum Domain {
     /// RockSample(n, k) (`rock-sample`).
     #[value(name = "rocksample")]
     RockSample,
+    /// Any discrete POMDP from a Cassandra `.pomdp` file (`pomdp-env`), which each run's
+    /// config names.
+    #[value(name = "pomdp")]
+    #[serde(rename = "pomdp")]
+    PomdpFile,
 }
 
 impl Domain {
     /// Every domain.
-    pub const ALL: [Domain; 2] = [Domain::Finger, Domain::RockSample];
+    pub const ALL: [Domain; 3] = [Domain::Finger, Domain::RockSample, Domain::PomdpFile];
+
+    /// Whether the evaluations of the domain's runs record the mean discounted return that
+    /// `agents`' evaluation reports (`eval/discounted_return`). RockSample's runs record it
+    /// through their own wrapper instead, because their training rewards are shaped.
+    pub fn records_discounted_return(self) -> bool {
+        self == Domain::PomdpFile
+    }
 
     /// The name `--domain` and the listing use.
     pub fn name(self) -> &'static str {
         match self {
             Domain::Finger => "finger",
             Domain::RockSample => "rocksample",
+            Domain::PomdpFile => "pomdp",
         }
     }
 }
@@ -162,7 +192,7 @@ pub trait Agent: Sync {
     /// Parses `text` (a config file's contents; `None`: the defaults), applies `steps`
     /// (`--steps`) and validates. `origin` names the source in error messages.
     fn resolve(&self, text: Option<&str>, origin: &str, steps: Option<u64>) -> Result<Resolved> {
-        self.resolve_with(text, origin, &Overrides { steps, history: None })
+        self.resolve_with(text, origin, &Overrides { steps, ..Overrides::default() })
     }
     /// [`Agent::resolve`] with every command-line override.
     fn resolve_with(&self, text: Option<&str>, origin: &str, overrides: &Overrides) -> Result<Resolved>;
@@ -415,6 +445,10 @@ impl<C: AgentConfig> Agent for Entry<C> {
         if let Some(h) = overrides.history {
             c.set_history(h).with_context(|| format!("--history for {name}"))?;
         }
+        if let Some(f) = &overrides.model_file {
+            c.set_model_file(f).with_context(|| format!("--domain for {name}"))?;
+        }
+        c.bind_files().with_context(|| format!("config {origin}"))?;
         c.run().validate().with_context(|| format!("config {origin}"))?;
         c.validate().with_context(|| format!("config {origin}"))?;
         Ok(Resolved { json: serde_json::to_value(&c)?, run: c.run().clone(), threads: c.threads() })

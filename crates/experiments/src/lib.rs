@@ -22,6 +22,7 @@ pub mod features;
 pub mod fig4;
 pub mod figures;
 pub mod policy;
+pub mod pomdp_file;
 pub mod provenance;
 pub mod registry;
 pub mod results;

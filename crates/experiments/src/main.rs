@@ -142,6 +142,9 @@ fn main() -> Result<()> {
                         .agents
                         .len()
                 }
+                experiments::contract::Domain::PomdpFile => anyhow::bail!(
+                    "no figure for a .pomdp file yet: each run's curve.csv and manifest.json hold its eval/discounted_return"
+                ),
             };
             println!("{n} agents in {}", args.out.display());
             Ok(())

@@ -12,7 +12,7 @@
 use anyhow::{Context, Result};
 
 use crate::contract::{Agent, Domain, Row};
-use crate::{baselines, dagger, experts, rocksample};
+use crate::{baselines, dagger, experts, pomdp_file, rocksample};
 
 #[cfg(doc)]
 use crate::contract::Entry;
@@ -34,6 +34,10 @@ pub static AGENTS: &[&dyn Agent] = &[
     &rocksample::MDP_EXPERT,
     &rocksample::DAGGER_POMDP,
     &rocksample::DAGGER_MDP,
+    &pomdp_file::POMDP_EXPERT,
+    &pomdp_file::MDP_EXPERT,
+    &pomdp_file::DAGGER_POMDP,
+    &pomdp_file::DAGGER_MDP,
 ];
 
 /// The agent called `name`: where a name from outside (the command line, a manifest) becomes
@@ -140,6 +144,7 @@ mod tests {
         match domain {
             Domain::Finger => "full",
             Domain::RockSample => "rocksample",
+            Domain::PomdpFile => "pomdp-file",
         }
     }
 
@@ -264,7 +269,7 @@ mod tests {
             assert_eq!(own[0].name, name);
             for r in agent.rows().iter().filter(|r| r.full_history) {
                 assert_eq!(r.name, format!("{name}{FULL_HISTORY}"));
-                let full = Overrides { steps: None, history: Some(HistoryLen::Full) };
+                let full = Overrides { history: Some(HistoryLen::Full), ..Overrides::default() };
                 let json = agent.resolve_with(None, "defaults", &full).unwrap().json;
                 assert_eq!(crate::results::row_of(name, &json), r.name);
                 assert!(

@@ -537,8 +537,9 @@ fn dagger(
 }
 
 /// The curve column of a RockSample run's evaluation: the mean over its episodes of the
-/// discounted return `Σ γ^t r_t` (the problem's own rewards, no shaping).
-pub const DISCOUNTED_RETURN: &str = "eval/discounted_return";
+/// discounted return `Σ γ^t r_t` (the problem's own rewards, no shaping), under the name every
+/// domain measured by it uses.
+pub use crate::contract::DISCOUNTED_RETURN;
 
 /// A RockSample trainer whose evaluations also measure the discounted return: its
 /// environments record into a [`Sink`] that is switched on only during [`Trainer::evaluate`],

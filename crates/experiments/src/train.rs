@@ -81,6 +81,10 @@ pub struct TrainArgs {
     /// (the whole episode, with the recurrent state carried).
     #[arg(long, value_parser = parse_history)]
     pub history: Option<HistoryLen>,
+    /// The model a `file-*` agent plays: `pomdp:FILE`, a Cassandra `.pomdp` file (recorded
+    /// in the run's config as an absolute path, with its hash).
+    #[arg(long, value_name = "pomdp:FILE")]
+    pub domain: Option<String>,
 }
 
 fn parse_history(s: &str) -> std::result::Result<HistoryLen, String> {
@@ -109,6 +113,8 @@ pub struct EvalArgs {
 
 use crate::contract::eval_seed;
 
+use crate::contract::DISCOUNTED_RETURN;
+
 fn read_config(path: Option<&Path>) -> Result<Option<String>> {
     path.map(|p| std::fs::read_to_string(p).with_context(|| format!("reading config {}", p.display())))
         .transpose()
@@ -118,8 +124,8 @@ fn read_config(path: Option<&Path>) -> Result<Option<String>> {
 pub fn train(args: &TrainArgs) -> Result<()> {
     if let Some(dir) = &args.resume {
         ensure!(
-            args.history.is_none(),
-            "--history cannot change a run being resumed (it is in its config.json)"
+            args.history.is_none() && args.domain.is_none(),
+            "--history and --domain cannot change a run being resumed (they are in its config.json)"
         );
         let run = RunDir::open(dir)?;
         return resume(&run, args.steps, args.expert.as_deref());
@@ -128,7 +134,8 @@ pub fn train(args: &TrainArgs) -> Result<()> {
     let agent = registry::find(name)?;
     let text = read_config(args.config.as_deref())?;
     let origin = args.config.as_ref().map_or("(defaults)".to_string(), |p| p.display().to_string());
-    let overrides = Overrides { steps: args.steps, history: args.history };
+    let model_file = args.domain.as_deref().map(crate::pomdp_file::model_file_arg).transpose()?;
+    let overrides = Overrides { steps: args.steps, history: args.history, model_file };
     let resolved = agent.resolve_with(text.as_deref(), &origin, &overrides)?;
     if args.print_threads {
         println!("{}", resolved.threads);
@@ -365,6 +372,9 @@ struct Session<'a> {
     run: &'a RunDir,
     commit: String,
     names: Vec<String>,
+    /// Whether each row ends with the evaluation's mean discounted return
+    /// ([`DISCOUNTED_RETURN`]), the measure of the agent's domain.
+    discounted: bool,
     started: Instant,
     wall_before: f64,
     eval_seed: u64,
@@ -396,7 +406,10 @@ impl Session<'_> {
         self.clock.start();
         let e = trainer.evaluate(cfg.eval_episodes, self.eval_seed, cfg.eval_greedy)?;
         self.clock.lap(Phase::Eval);
-        let metrics = trainer.take_metrics();
+        let mut metrics = trainer.take_metrics();
+        if self.discounted {
+            metrics.push(e.mean_discounted_return.unwrap_or(f64::NAN));
+        }
         let steps = trainer.env_steps();
         curve.push(&CurveRow {
             env_steps: steps,
@@ -434,7 +447,11 @@ impl Session<'_> {
 fn execute(run: &RunDir, agent: &dyn Agent, resolved: &Resolved, seed: u64, ready: Ready) -> Result<()> {
     let cfg = &resolved.run;
     let Ready { mut trainer, restored, wall_before } = ready;
-    let names = trainer.metric_names();
+    let discounted = agent.domain().records_discounted_return();
+    let mut names = trainer.metric_names();
+    if discounted {
+        names.push(DISCOUNTED_RETURN.to_string());
+    }
     let name_refs: Vec<&str> = names.iter().map(String::as_str).collect();
     let commit = BUILD.commit.to_string();
     let mut curve = if restored {
@@ -457,6 +474,7 @@ fn execute(run: &RunDir, agent: &dyn Agent, resolved: &Resolved, seed: u64, read
         run,
         commit,
         names,
+        discounted,
         started: Instant::now(),
         wall_before,
         eval_seed: eval_seed(seed),
@@ -492,12 +510,15 @@ fn execute(run: &RunDir, agent: &dyn Agent, resolved: &Resolved, seed: u64, read
     let final_eval_s = t_final.elapsed().as_secs_f64();
     // The metrics of the final evaluation itself (`eval/...`); the training metrics taken
     // with them belong to no row and are dropped.
-    let metrics = trainer
+    let mut metrics: std::collections::BTreeMap<String, f64> = trainer
         .metric_names()
         .into_iter()
         .zip(trainer.take_metrics())
         .filter(|(n, v)| n.starts_with("eval/") && v.is_finite())
         .collect();
+    if let (true, Some(r)) = (discounted, e.mean_discounted_return) {
+        metrics.insert(DISCOUNTED_RETURN.to_string(), r);
+    }
     let summary = EvalSummary {
         agent: agent.name().to_string(),
         success_rate: e.success_rate,

@@ -26,6 +26,7 @@ pub const CRATES: &[&str] = &[
     "crates/belief",
     "crates/agents",
     "crates/rock-sample",
+    "crates/pomdp-env",
     "crates/robot-ur5e",
     "crates/ur-emulator",
     "crates/workspace-hack",

@@ -1,0 +1,527 @@
+//! The paper's agents on any discrete POMDP a user brings as a Cassandra `.pomdp` file
+//! (crate `pomdp-env`), with no change to `agents`:
+//! - `file-pomdp-expert`: A3C on the exact belief (one probability per state);
+//! - `file-mdp-expert`: A3C on the true state, one-hot;
+//! - `file-dagger-pomdp` / `file-dagger-mdp`: DAgger to an LSTM learner on observation-action
+//!   histories (16 steps, or `"full"` for the `-full-history` rows), the expert queried on
+//!   every step the learner visits, in the encoding it was trained on.
+//!
+//! The file is named by the config (`pomdp.file`) or on the command line
+//! (`experiments train --agent file-pomdp-expert --domain pomdp:FILE`). Resolving a config
+//! reads and checks it, so a bad file is refused before any run starts, with its line; the
+//! resolved config records the file's FNV-1a hash, and a run refuses a file that changed since.
+//! A3C's discount is the file's, so that the critic estimates the return that is measured.
+//!
+//! The measure is the file's own: the mean discounted return `Σ γ^t r_t` of the evaluation
+//! episodes, which `agents`' evaluation reports for environments that name their discount
+//! (`eval/discounted_return` on the curve and in the manifest). Episodes are `pomdp-env`'s:
+//! the expected reward `R(s, a)`, an end at an absorbing zero-reward state, truncation after
+//! `pomdp.horizon` steps.
+
+use std::path::Path;
+use std::sync::Arc;
+
+use agents::Trainer;
+use agents::a3c::{A3c, A3cConfig};
+use agents::actor_critic::ActorCriticConfig;
+use agents::dagger::{Dagger, DaggerConfig, MlpExpert};
+use agents::history::HistoryLen;
+use agents::kernels::Backend;
+use agents::trainer::{EnvFactory, Features};
+use agents::{MlpActorCritic, MlpShape};
+use anyhow::{Context, Result, bail, ensure};
+use pomdp_env::{PomdpEnv, PomdpModel, PomdpObs};
+use rl_core::Privileged;
+use serde::{Deserialize, Serialize};
+
+use crate::contract::{Agent, AgentConfig, Domain, Entry, ExpertRun, PolicySpec, Row, RunConfig};
+use crate::run::{self, RunDir, read_checkpoint};
+
+/// The largest model file read (1 GiB): far above the largest the reader accepts in content
+/// (`belief::MAX_POMDP_ENTRIES` table entries), and a bound on what a bad path can cost.
+const MAX_FILE_BYTES: u64 = 1 << 30;
+
+/// Which `.pomdp` file a run plays, and its episodes' horizon (the `"pomdp"` object of a
+/// config).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct PomdpFileConfig {
+    /// The model file (`--domain pomdp:FILE` sets it, made absolute).
+    pub file: String,
+    /// FNV-1a of the file's bytes, recorded when the config is resolved; a run refuses a file
+    /// whose hash differs (empty until then).
+    pub file_fnv: String,
+    /// Steps after which an episode is truncated.
+    pub horizon: u32,
+}
+
+impl Default for PomdpFileConfig {
+    fn default() -> Self {
+        // 200 steps: with the classics' γ = 0.95, what a longer episode could add to a return
+        // is at most γ^200 / (1 − γ) ≈ 0.0007 of the largest reward.
+        Self { file: String::new(), file_fnv: String::new(), horizon: 200 }
+    }
+}
+
+impl PomdpFileConfig {
+    /// Reads and checks the file, records its hash and returns the model.
+    fn bind(&mut self) -> Result<Arc<PomdpModel>> {
+        let (model, fnv) = self.read()?;
+        self.file_fnv = fnv;
+        Ok(model)
+    }
+
+    /// Reads the file, refusing one whose hash is not the recorded one.
+    fn load(&self) -> Result<Arc<PomdpModel>> {
+        let (model, fnv) = self.read()?;
+        ensure!(
+            self.file_fnv.is_empty() || self.file_fnv == fnv,
+            "{} changed since this config was resolved (FNV-1a {} then, {fnv} now)",
+            self.file,
+            self.file_fnv
+        );
+        Ok(model)
+    }
+
+    fn read(&self) -> Result<(Arc<PomdpModel>, String)> {
+        ensure!(!self.file.is_empty(), "no model file: set pomdp.file, or pass --domain pomdp:FILE");
+        ensure!(self.horizon > 0, "pomdp.horizon must be at least 1 step");
+        let meta = std::fs::metadata(&self.file).with_context(|| format!("reading {}", self.file))?;
+        ensure!(meta.is_file(), "{} is not a file", self.file);
+        ensure!(
+            meta.len() <= MAX_FILE_BYTES,
+            "{} holds {} bytes; a model file may hold at most {MAX_FILE_BYTES}",
+            self.file,
+            meta.len()
+        );
+        let bytes = std::fs::read(&self.file).with_context(|| format!("reading {}", self.file))?;
+        let text = std::str::from_utf8(&bytes).with_context(|| format!("{} is not UTF-8 text", self.file))?;
+        let model = PomdpModel::parse(text).with_context(|| self.file.clone())?;
+        Ok((Arc::new(model), run::fnv_hex(&bytes)))
+    }
+
+    fn factory(&self, model: Arc<PomdpModel>) -> Result<EnvFactory<PomdpEnv>> {
+        let horizon = self.horizon;
+        // Checked once here, so that the factory itself cannot fail.
+        PomdpEnv::new(Arc::clone(&model), horizon)?;
+        Ok(Box::new(move || {
+            PomdpEnv::new(Arc::clone(&model), horizon).unwrap_or_else(|e| unreachable!("checked above: {e}"))
+        }))
+    }
+}
+
+/// What an expert reads.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum FileFeatures {
+    /// The POMDP expert: the exact belief, one probability per state.
+    Belief,
+    /// The MDP expert: the true state, one-hot.
+    State,
+}
+
+impl Features<PomdpEnv> for FileFeatures {
+    fn dim(&self, env: &PomdpEnv) -> usize {
+        env.model().n_states()
+    }
+    fn write(&self, env: &PomdpEnv, _obs: &PomdpObs, out: &mut [f32]) {
+        match self {
+            FileFeatures::Belief => env.write_belief(out),
+            FileFeatures::State => env.write_privileged(out),
+        }
+    }
+}
+
+/// A3C for a file: the Finger experts' recipe (20-step rollouts, both schedules annealed)
+/// with a smaller trunk; the discount is set from the file when the config is resolved.
+fn file_a3c() -> A3cConfig {
+    A3cConfig {
+        ac: ActorCriticConfig {
+            rollout_len: 20,
+            lr_anneal: true,
+            entropy_anneal: true,
+            ..ActorCriticConfig::default()
+        },
+        hidden: vec![128, 128],
+        ..A3cConfig::default()
+    }
+}
+
+fn file_run(env_steps: u64) -> RunConfig {
+    RunConfig {
+        env_steps,
+        eval_every: env_steps / 10,
+        eval_episodes: 200,
+        final_eval_episodes: 1000,
+        eval_greedy: true,
+    }
+}
+
+/// The config of `file-pomdp-expert` and `file-mdp-expert`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct FileExpertConfig {
+    /// Budget and evaluation schedule.
+    pub run: RunConfig,
+    /// The model file and horizon.
+    pub pomdp: PomdpFileConfig,
+    /// A3C's hyperparameters (`a3c.gamma` is the file's discount once resolved).
+    pub a3c: A3cConfig,
+}
+
+impl Default for FileExpertConfig {
+    fn default() -> Self {
+        Self { run: file_run(2_000_000), pomdp: PomdpFileConfig::default(), a3c: file_a3c() }
+    }
+}
+
+impl AgentConfig for FileExpertConfig {
+    fn run(&self) -> &RunConfig {
+        &self.run
+    }
+    fn run_mut(&mut self) -> &mut RunConfig {
+        &mut self.run
+    }
+    fn validate(&self) -> Result<()> {
+        ensure!(self.pomdp.horizon > 0, "pomdp.horizon must be at least 1 step");
+        Ok(self.a3c.validate()?)
+    }
+    fn threads(&self) -> usize {
+        self.a3c.workers
+    }
+    fn set_model_file(&mut self, file: &str) -> Result<()> {
+        self.pomdp.file = file.to_string();
+        Ok(())
+    }
+    fn bind_files(&mut self) -> Result<()> {
+        if self.pomdp.file.is_empty() {
+            return Ok(());
+        }
+        let model = self.pomdp.bind()?;
+        self.a3c.ac.gamma = model.discount() as f32;
+        Ok(())
+    }
+}
+
+/// The config of `file-dagger-pomdp` and `file-dagger-mdp` (`-full-history`: `dagger.history`
+/// set to `"full"`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct FileDaggerConfig {
+    /// Budget and evaluation schedule.
+    pub run: RunConfig,
+    /// The model file and horizon (the file must be the expert's).
+    pub pomdp: PomdpFileConfig,
+    /// DAgger's hyperparameters.
+    pub dagger: DaggerConfig,
+}
+
+impl Default for FileDaggerConfig {
+    fn default() -> Self {
+        // The RockSample recipe (greedy rollouts, the learning rate decayed to a tenth over the
+        // budget), which carried over from Finger unchanged.
+        Self {
+            run: file_run(50_000),
+            pomdp: PomdpFileConfig::default(),
+            dagger: DaggerConfig {
+                epochs_per_iter: 4.0,
+                max_updates_per_iter: 200,
+                rollout_greedy: true,
+                lr_decay_steps: 50_000,
+                lr_final_frac: 0.1,
+                ..DaggerConfig::default()
+            },
+        }
+    }
+}
+
+impl AgentConfig for FileDaggerConfig {
+    fn run(&self) -> &RunConfig {
+        &self.run
+    }
+    fn run_mut(&mut self) -> &mut RunConfig {
+        &mut self.run
+    }
+    fn validate(&self) -> Result<()> {
+        ensure!(self.pomdp.horizon > 0, "pomdp.horizon must be at least 1 step");
+        Ok(self.dagger.validate()?)
+    }
+    fn threads(&self) -> usize {
+        1
+    }
+    fn set_history(&mut self, history: HistoryLen) -> Result<()> {
+        self.dagger.history = history;
+        Ok(())
+    }
+    fn set_model_file(&mut self, file: &str) -> Result<()> {
+        self.pomdp.file = file.to_string();
+        Ok(())
+    }
+    fn bind_files(&mut self) -> Result<()> {
+        if !self.pomdp.file.is_empty() {
+            self.pomdp.bind()?;
+        }
+        Ok(())
+    }
+}
+
+fn features_of(agent: &'static dyn Agent) -> Result<FileFeatures> {
+    if agent == &POMDP_EXPERT as &dyn Agent {
+        Ok(FileFeatures::Belief)
+    } else if agent == &MDP_EXPERT as &dyn Agent {
+        Ok(FileFeatures::State)
+    } else {
+        bail!("{} is not an expert of a .pomdp file", agent.name())
+    }
+}
+
+fn expert(c: &FileExpertConfig, seed: u64, features: FileFeatures) -> Result<Box<dyn Trainer>> {
+    let model = c.pomdp.load()?;
+    ensure!(
+        (f64::from(c.a3c.ac.gamma) - model.discount()).abs() < 1e-6,
+        "a3c.gamma is {} but {} has discount {}: resolve the config again",
+        c.a3c.ac.gamma,
+        c.pomdp.file,
+        model.discount()
+    );
+    let make = c.pomdp.factory(model)?;
+    Ok(Box::new(A3c::new(c.a3c.clone(), c.run.env_steps, seed, make, features)?))
+}
+
+/// A trained expert of a file: its network and what it reads.
+#[derive(Clone, Debug)]
+struct LoadedFileExpert {
+    features: FileFeatures,
+    file_fnv: String,
+    net: MlpActorCritic,
+}
+
+fn load_expert(expert: ExpertRun<'_>) -> Result<LoadedFileExpert> {
+    let dir = expert.dir;
+    let features = features_of(expert.agent)?;
+    let run = RunDir::open(dir)?;
+    let c: FileExpertConfig = run.config()?;
+    let model = c.pomdp.load().with_context(|| format!("the model of the expert in {}", dir.display()))?;
+    let shape =
+        MlpShape { d_in: model.n_states(), n_actions: model.n_actions(), trunk: c.a3c.hidden.clone() };
+    // The initial values are overwritten by the checkpoint; any stream will do.
+    let mut rng = rl_core::seed::rng(0, &[]);
+    let mut net = MlpActorCritic::new(&shape, &mut rng, Backend::Auto)?;
+    read_checkpoint(&run)?
+        .load_params(&format!("{}/shared", agents::a3c::PREFIX), net.net_mut().params_mut())
+        .with_context(|| format!("loading the expert's weights from {}", dir.display()))?;
+    Ok(LoadedFileExpert { features, file_fnv: c.pomdp.file_fnv, net })
+}
+
+fn dagger(c: &FileDaggerConfig, seed: u64, run: Option<ExpertRun<'_>>) -> Result<Box<dyn Trainer>> {
+    let run = run.context("DAgger imitates an expert run: pass --expert RUN_DIR")?;
+    let model = c.pomdp.load()?;
+    let e = load_expert(run)?;
+    ensure!(
+        e.file_fnv == c.pomdp.file_fnv,
+        "the expert in {} was trained on another file than {} (FNV-1a {} against {})",
+        run.dir.display(),
+        c.pomdp.file,
+        e.file_fnv,
+        c.pomdp.file_fnv
+    );
+    let expert = MlpExpert::new(e.net, e.features);
+    Ok(Box::new(Dagger::new(c.dagger.clone(), seed, c.pomdp.factory(model)?, expert)?))
+}
+
+const POMDP_FILE: PolicySpec = PolicySpec::OtherDomain {
+    domain: "a .pomdp file",
+    eval: "the run's curve.csv and manifest.json (eval/discounted_return)",
+};
+
+/// `file-pomdp-expert`: A3C on the exact belief of a `.pomdp` file.
+pub static POMDP_EXPERT: Entry<FileExpertConfig> = Entry {
+    name: "file-pomdp-expert",
+    about: "a .pomdp file (--domain pomdp:FILE): A3C actor-critic on the exact belief (the POMDP expert)",
+    domain: Domain::PomdpFile,
+    expert: None,
+    defaults: FileExpertConfig::default,
+    build: |c, seed, _| expert(c, seed, FileFeatures::Belief),
+    policy: |_| POMDP_FILE,
+    rows: &[Row {
+        name: "file-pomdp-expert",
+        full_history: false,
+        claim: "target: within 5% of SARSOP's discounted return on the same file",
+    }],
+};
+
+/// `file-mdp-expert`: A3C on the true state of a `.pomdp` file.
+pub static MDP_EXPERT: Entry<FileExpertConfig> = Entry {
+    name: "file-mdp-expert",
+    about: "a .pomdp file (--domain pomdp:FILE): A3C actor-critic on the true state (the MDP expert)",
+    domain: Domain::PomdpFile,
+    expert: None,
+    defaults: FileExpertConfig::default,
+    build: |c, seed, _| expert(c, seed, FileFeatures::State),
+    policy: |_| POMDP_FILE,
+    rows: &[Row {
+        name: "file-mdp-expert",
+        full_history: false,
+        claim: "the full-state expert DAgger-MDP imitates (no target of its own)",
+    }],
+};
+
+/// `file-dagger-pomdp`: DAgger from the POMDP expert of a `.pomdp` file.
+pub static DAGGER_POMDP: Entry<FileDaggerConfig> = Entry {
+    name: "file-dagger-pomdp",
+    about: "a .pomdp file (--domain pomdp:FILE): DAgger, LSTM on histories imitating the belief expert (--expert a file-pomdp-expert run)",
+    domain: Domain::PomdpFile,
+    expert: Some(&POMDP_EXPERT),
+    defaults: FileDaggerConfig::default,
+    build: dagger,
+    policy: |_| POMDP_FILE,
+    rows: &[
+        Row {
+            name: "file-dagger-pomdp",
+            full_history: false,
+            claim: "target: within 5% of the POMDP expert",
+        },
+        Row {
+            name: "file-dagger-pomdp-full-history",
+            full_history: true,
+            claim: "not in the paper: DAgger from the POMDP expert with the LSTM state carried over the whole episode",
+        },
+    ],
+};
+
+/// `file-dagger-mdp`: DAgger from the MDP expert of a `.pomdp` file.
+pub static DAGGER_MDP: Entry<FileDaggerConfig> = Entry {
+    name: "file-dagger-mdp",
+    about: "a .pomdp file (--domain pomdp:FILE): DAgger, LSTM on histories imitating the full-state expert (--expert a file-mdp-expert run)",
+    domain: Domain::PomdpFile,
+    expert: Some(&MDP_EXPERT),
+    defaults: FileDaggerConfig::default,
+    build: dagger,
+    policy: |_| POMDP_FILE,
+    rows: &[
+        Row {
+            name: "file-dagger-mdp",
+            full_history: false,
+            claim: "target: measurably below DAgger from the POMDP expert",
+        },
+        Row {
+            name: "file-dagger-mdp-full-history",
+            full_history: true,
+            claim: "not in the paper: DAgger from the MDP expert with the LSTM state carried over the whole episode",
+        },
+    ],
+};
+
+/// The absolute form of `--domain pomdp:FILE`'s file, so that a run directory's config names
+/// it wherever the run is resumed from.
+pub fn model_file_arg(domain: &str) -> Result<String> {
+    let file = domain
+        .strip_prefix("pomdp:")
+        .with_context(|| format!("--domain {domain:?}: expected pomdp:FILE (a Cassandra .pomdp file)"))?;
+    ensure!(!file.is_empty(), "--domain pomdp:FILE needs a file");
+    let path = Path::new(file);
+    let abs = std::fs::canonicalize(path).with_context(|| format!("--domain pomdp:{file}: no such file"))?;
+    abs.to_str().map(str::to_string).with_context(|| format!("{} is not a UTF-8 path", abs.display()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rl_core::Env;
+
+    fn tiger_text() -> String {
+        let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("../pomdp-classics/models/tiger.pomdp");
+        std::fs::read_to_string(p).unwrap()
+    }
+
+    fn tmp(name: &str) -> std::path::PathBuf {
+        let d =
+            std::env::temp_dir().join(format!("experiments-pomdp-file-unit-{}-{name}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&d);
+        std::fs::create_dir_all(&d).unwrap();
+        d
+    }
+
+    fn tiger_file(dir: &Path, text: &str) -> String {
+        let p = dir.join("tiger.pomdp");
+        std::fs::write(&p, text).unwrap();
+        p.to_str().unwrap().to_string()
+    }
+
+    #[test]
+    fn resolving_reads_the_file_sets_the_discount_and_records_the_hash() {
+        let dir = tmp("bind");
+        let text = tiger_text();
+        let file = tiger_file(&dir, &text);
+        let mut c = FileExpertConfig::default();
+        c.set_model_file(&file).unwrap();
+        c.bind_files().unwrap();
+        assert_eq!(c.a3c.ac.gamma, 0.95);
+        assert_eq!(c.pomdp.file_fnv, run::fnv_hex(text.as_bytes()));
+        // A file that changed after resolution is refused by name.
+        std::fs::write(&file, text.replace("-100", "-90")).unwrap();
+        let err = format!("{:#}", c.pomdp.load().unwrap_err());
+        assert!(err.contains("changed since"), "{err}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn a_bad_file_is_refused_with_its_line() {
+        let dir = tmp("bad");
+        let text = tiger_text();
+        // A row of O that sums to 1.1, the file's line 24 (the last entry of the row).
+        let bad = text.replace("tiger-left : hear-left 0.85", "tiger-left : hear-left 0.95");
+        let line =
+            bad.lines().position(|l| l.starts_with("O: listen : tiger-left : hear-right")).unwrap() + 1;
+        let file = tiger_file(&dir, &bad);
+        let mut c = FileDaggerConfig::default();
+        c.set_model_file(&file).unwrap();
+        let err = format!("{:#}", c.bind_files().unwrap_err());
+        assert!(err.contains(&format!("line {line}")) && err.contains("sums to"), "{err}");
+        let mut none = FileDaggerConfig::default();
+        assert!(format!("{:#}", none.pomdp.bind().unwrap_err()).contains("--domain pomdp:FILE"));
+        assert!(model_file_arg("tiger.pomdp").is_err(), "a domain without the pomdp: prefix");
+        assert!(model_file_arg("pomdp:/no/such/file.pomdp").is_err());
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn the_experts_read_the_belief_and_the_state() {
+        let model = Arc::new(PomdpModel::parse(&tiger_text()).unwrap());
+        let mut env = PomdpEnv::new(model, 10).unwrap();
+        let obs = env.reset(Some(3)).unwrap();
+        let mut x = vec![f32::NAN; 2];
+        FileFeatures::Belief.write(&env, &obs, &mut x);
+        assert_eq!(x, [0.5, 0.5]);
+        let obs = env.step(0).unwrap().obs;
+        FileFeatures::Belief.write(&env, &obs, &mut x);
+        // One listen: 0.85 on the side heard.
+        let heard = obs.0.unwrap() as usize;
+        assert!((x[heard] - 0.85).abs() < 1e-6, "{x:?}");
+        FileFeatures::State.write(&env, &obs, &mut x);
+        assert_eq!(x[env.state()], 1.0);
+        assert_eq!(x.iter().sum::<f32>(), 1.0);
+    }
+
+    #[test]
+    fn an_expert_trains_on_a_file_and_its_evaluation_reports_the_discounted_return() {
+        let dir = tmp("train");
+        let file = tiger_file(&dir, &tiger_text());
+        let mut c = FileExpertConfig {
+            run: file_run(2_000),
+            a3c: A3cConfig { workers: 1, envs_per_worker: 2, hidden: vec![8], ..file_a3c() },
+            ..Default::default()
+        };
+        c.pomdp.horizon = 20;
+        c.set_model_file(&file).unwrap();
+        c.bind_files().unwrap();
+        let mut t = expert(&c, 1, FileFeatures::Belief).unwrap();
+        t.train_until(2_000, &mut |_| {}).unwrap();
+        let e = t.evaluate(8, 2, true).unwrap();
+        let r = e.mean_discounted_return.unwrap();
+        // Every step of Tiger is worth between −100 and 10.
+        let bound = (1.0 - 0.95f64.powi(20)) / 0.05;
+        assert!(r >= -100.0 * bound && r <= 10.0 * bound, "{r}");
+        assert_eq!(e.truncations, 8, "Tiger has no terminal state: every episode is truncated");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}

@@ -1,0 +1,190 @@
+//! The `file-*` agents through the command line, on the Tiger file with tiny budgets: each
+//! expert trains on `--domain pomdp:FILE` and records its file's hash and the evaluations'
+//! discounted return; DAgger learns from each expert run (16-step and full history); a bad file
+//! is refused with its line before any run directory exists; DAgger refuses an expert of
+//! another file, and a run refuses a file that changed under it.
+
+mod common;
+
+use common::manifest;
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn exe() -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_experiments"));
+    c.env("FINGER_NO_PROGRESS", "1").env("RUST_LOG", "warn");
+    c
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("experiments-pomdp-file-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn run(args: &[&str]) -> Output {
+    exe().args(args).output().unwrap()
+}
+
+fn ok(o: Output) -> Output {
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    o
+}
+
+fn refused(o: &Output) -> String {
+    assert!(!o.status.success(), "accepted: {}", String::from_utf8_lossy(&o.stdout));
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+fn write(dir: &Path, name: &str, text: &str) -> String {
+    let p = dir.join(name);
+    std::fs::write(&p, text).unwrap();
+    p.display().to_string()
+}
+
+fn tiger() -> String {
+    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("../pomdp-classics/models/tiger.pomdp");
+    std::fs::read_to_string(p).unwrap()
+}
+
+const EXPERT: &str = r#"{
+  "run": {"env_steps": 4000, "eval_every": 2000, "eval_episodes": 10, "final_eval_episodes": 20},
+  "pomdp": {"horizon": 20},
+  "a3c": {"workers": 1, "envs_per_worker": 2, "hidden": [8]}
+}"#;
+
+const DAGGER: &str = r#"{
+  "run": {"env_steps": 600, "eval_every": 300, "eval_episodes": 5, "final_eval_episodes": 10},
+  "pomdp": {"horizon": 20},
+  "dagger": {"hidden": 8, "head_hidden": [8], "episodes_per_iter": 4, "max_updates_per_iter": 2, "batch_size": 4}
+}"#;
+
+/// The final evaluation's mean discounted return, checked against what any Tiger policy can
+/// score in 20 steps (every step is worth between −100 and 10).
+fn discounted(dir: &Path) -> f64 {
+    let r = manifest(dir)["final_eval"]["metrics"]["eval/discounted_return"].as_f64().unwrap();
+    let steps = (1.0 - 0.95f64.powi(20)) / 0.05;
+    assert!((-100.0 * steps..=10.0 * steps).contains(&r), "{r}");
+    let curve = std::fs::read_to_string(dir.join("curve.csv")).unwrap();
+    assert!(curve.lines().next().unwrap().ends_with(",eval/discounted_return"), "{curve}");
+    r
+}
+
+#[test]
+fn the_file_agents_train_imitate_and_report_the_discounted_return() {
+    let d = tmp("agents");
+    let file = write(&d, "tiger.pomdp", &tiger());
+    let domain = format!("pomdp:{file}");
+    let expert_cfg = write(&d, "expert.json", EXPERT);
+    let dagger_cfg = write(&d, "dagger.json", DAGGER);
+    for (expert, learner) in
+        [("file-pomdp-expert", "file-dagger-pomdp"), ("file-mdp-expert", "file-dagger-mdp")]
+    {
+        let e = d.join(expert);
+        let e_dir = e.to_str().unwrap();
+        ok(run(&["train", "--agent", expert, "--config", &expert_cfg, "--domain", &domain, "--out", e_dir]));
+        assert_eq!(manifest(&e)["status"], "complete");
+        discounted(&e);
+        let config: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(e.join("config.json")).unwrap()).unwrap();
+
+        assert_eq!(config["pomdp"]["file_fnv"].as_str().unwrap().len(), 16);
+        for history in ["16", "full"] {
+            let l = d.join(format!("{learner}-{history}"));
+            ok(run(&[
+                "train",
+                "--agent",
+                learner,
+                "--config",
+                &dagger_cfg,
+                "--domain",
+                &domain,
+                "--expert",
+                e_dir,
+                "--history",
+                history,
+                "--out",
+                l.to_str().unwrap(),
+            ]));
+            assert!(manifest(&l)["env_steps"].as_u64().unwrap() >= 600);
+            discounted(&l);
+        }
+    }
+    // A row that does not sum to 1 is refused with its line, and no run directory is made.
+    let bad = write(
+        &d,
+        "bad.pomdp",
+        &tiger().replace("tiger-left : hear-left 0.85", "tiger-left : hear-left 0.95"),
+    );
+    let out = d.join("bad");
+    let o = run(&[
+        "train",
+        "--agent",
+        "file-pomdp-expert",
+        "--config",
+        &expert_cfg,
+        "--domain",
+        &format!("pomdp:{bad}"),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let err = refused(&o);
+    assert!(err.contains("line ") && err.contains("sums to"), "{err}");
+    assert!(!out.exists());
+    // DAgger refuses an expert of another file.
+    let other = write(&d, "other.pomdp", &tiger().replace("-100", "-90"));
+    let o = run(&[
+        "train",
+        "--agent",
+        "file-dagger-pomdp",
+        "--config",
+        &dagger_cfg,
+        "--domain",
+        &format!("pomdp:{other}"),
+        "--expert",
+        d.join("file-pomdp-expert").to_str().unwrap(),
+        "--out",
+        d.join("other").to_str().unwrap(),
+    ]);
+    assert!(refused(&o).contains("another file"));
+    // A Finger agent takes no model file, and a file agent needs one.
+    let o = run(&[
+        "train",
+        "--agent",
+        "pomdp-expert",
+        "--domain",
+        &domain,
+        "--out",
+        d.join("f").to_str().unwrap(),
+    ]);
+    assert!(refused(&o).contains("built-in domain"));
+    let o = run(&[
+        "train",
+        "--agent",
+        "file-mdp-expert",
+        "--config",
+        &expert_cfg,
+        "--out",
+        d.join("g").to_str().unwrap(),
+    ]);
+    assert!(refused(&o).contains("--domain pomdp:FILE"));
+    // The expert's file changed since it was trained: resuming or imitating it is refused.
+    std::fs::write(&file, tiger().replace("-100", "-50")).unwrap();
+    let o = run(&[
+        "train",
+        "--agent",
+        "file-dagger-mdp",
+        "--config",
+        &dagger_cfg,
+        "--domain",
+        &domain,
+        "--expert",
+        d.join("file-mdp-expert").to_str().unwrap(),
+        "--out",
+        d.join("changed").to_str().unwrap(),
+    ]);
+    assert!(refused(&o).contains("changed since"));
+    std::fs::remove_dir_all(&d).unwrap();
+}
