@@ -38,7 +38,7 @@ import xml.etree.ElementTree as ET
 
 core = [
     "test_env_checker", "test_golden", "test_rust_equals_python", "test_bad_input", "test_vector", "test_filters",
-    "test_render",
+    "test_render", "test_pomdp_file",
 ]
 passed = {name: 0 for name in core}
 for case in ET.parse(sys.argv[1]).iter("testcase"):

@@ -6,7 +6,8 @@
 //! flat caller-owned buffers. With the `python` feature (which maturin turns on), the PyO3
 //! module `finger_pomdp._native` exposes it together with the standalone Finger filter and the
 //! tabular `.pomdp` filter; the Gymnasium classes are written in Python on top of it
-//! (`python/finger_pomdp/`).
+//! (`python/finger_pomdp/`). [`file_batch::FileBatch`] does the same for any `.pomdp` model
+//! (`pomdp_env::PomdpEnv`), the engine of `PomdpFileEnv`.
 //!
 //! Invariants:
 //! - the trajectories are those of `finger_sim::FingerEnv` for the same seed, bit for bit, and
@@ -17,7 +18,9 @@
 #![warn(clippy::unwrap_used, clippy::expect_used)]
 
 pub mod batch;
+pub mod file_batch;
 #[cfg(feature = "python")]
 mod python;
 
 pub use batch::{Batch, BatchError, BeliefLayout, MAX_ENVS, Outputs};
+pub use file_batch::{FileBatch, FileBatchError, FileOutputs};

@@ -23,6 +23,7 @@ use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
 
 use crate::batch::{Batch, BatchError, BeliefLayout, MAX_ENVS, Outputs};
+use crate::file_batch::{FileBatch, FileBatchError, FileOutputs};
 
 /// Raises `finger_pomdp.errors.<class>(message, **attrs)`.
 fn raise(py: Python<'_>, class: &str, message: String, attrs: &[(&str, Py<PyAny>)]) -> PyErr {
@@ -94,8 +95,6 @@ fn batch_err(py: Python<'_>, e: BatchError) -> PyErr {
 fn tabular_err(py: Python<'_>, e: &TabularError, step: Option<u32>) -> PyErr {
     match e {
         TabularError::ImpossibleObservation { action, observation, .. } => {
-            // The filter is rebuilt for every update (see `PyTabularFilter`), so the step it
-            // reports is the wrapper's own count.
             let step = step.unwrap_or(1);
             let msg = format!(
                 "step {step}: observation {observation} after action {action} has probability 0 under the belief"
@@ -591,18 +590,13 @@ impl PyTabularPomdp {
     }
 }
 
-/// The exact belief of a [`PyTabularPomdp`], updated by `update(action, observation)`.
-///
-/// `belief::TabularFilter` borrows its model, which a Python object cannot; this wrapper keeps
-/// the belief itself and rebuilds the (cheap) filter for each update, so its buffers are
-/// allocated per update. The result is the same filter's.
+/// The exact belief of a [`PyTabularPomdp`], updated by `update(action, observation)`: a
+/// `belief::TabularFilter` that shares the model (`Arc`), so an update allocates nothing.
 #[pyclass(module = "finger_pomdp._native", name = "TabularFilter")]
 struct PyTabularFilter {
-    model: Arc<TabularPomdp>,
+    filter: TabularFilter<Arc<TabularPomdp>>,
     action_names: Vec<String>,
     observation_names: Vec<String>,
-    prob: Vec<f64>,
-    steps: u32,
 }
 
 fn index_of(
@@ -634,28 +628,21 @@ impl PyTabularFilter {
     fn new(model: &Bound<'_, PyTabularPomdp>) -> Self {
         let m = model.get();
         PyTabularFilter {
-            model: Arc::clone(&m.model),
+            filter: TabularFilter::new(Arc::clone(&m.model)),
             action_names: m.actions(),
             observation_names: m.observations(),
-            prob: m.model.start().to_vec(),
-            steps: 0,
         }
     }
 
     /// Back to the model's start distribution.
     fn reset(&mut self) {
-        self.prob = self.model.start().to_vec();
-        self.steps = 0;
+        self.filter.reset();
     }
 
     /// Replaces the belief (normalised here).
     fn set_belief(&mut self, py: Python<'_>, belief: PyReadonlyArray1<'_, f64>) -> PyResult<()> {
         let values = belief.as_array().to_vec();
-        let mut f = TabularFilter::new(&self.model);
-        f.set_belief(&values).map_err(|e| tabular_err(py, &e, None))?;
-        self.prob = f.probs().to_vec();
-        self.steps = 0;
-        Ok(())
+        self.filter.set_belief(&values).map_err(|e| tabular_err(py, &e, None))
     }
 
     /// Bayes update with an action and an observation, each an index or a name. An
@@ -669,25 +656,194 @@ impl PyTabularFilter {
     ) -> PyResult<()> {
         let a = index_of(py, action, &self.action_names, "action")?;
         let o = index_of(py, observation, &self.observation_names, "observation")?;
-        let step = self.steps + 1;
-        let mut f = TabularFilter::new(&self.model);
-        f.set_belief(&self.prob).map_err(|e| tabular_err(py, &e, Some(step)))?;
-        f.update(a, o).map_err(|e| tabular_err(py, &e, Some(step)))?;
-        self.prob.copy_from_slice(f.probs());
-        self.steps = step;
-        Ok(())
+        let step = self.filter.steps() + 1;
+        self.filter.update(a, o).map_err(|e| tabular_err(py, &e, Some(step)))
     }
 
     /// The belief as a new `float64` array over the states.
     #[getter]
     fn belief<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        PyArray1::from_slice(py, &self.prob)
+        PyArray1::from_slice(py, self.filter.probs())
     }
 
     /// Updates since the last reset.
     #[getter]
     fn steps(&self) -> u32 {
-        self.steps
+        self.filter.steps()
+    }
+}
+
+fn pomdp_env_err(py: Python<'_>, e: &pomdp_env::PomdpEnvError) -> PyErr {
+    use pomdp_env::PomdpEnvError as E;
+    let msg = e.to_string();
+    match e {
+        E::Parse(p) => raise(py, "PomdpParseError", msg, &[("line", obj(py, p.line))]),
+        E::TooLarge { .. } | E::Discount(_) | E::Horizon => raise(py, "PomdpModelError", msg, &[]),
+        E::BadAction { action, .. } => raise(py, "InvalidActionError", msg, &[("action", obj(py, *action))]),
+        E::NotRunning => raise(py, "EpisodeOverError", msg, &[]),
+        _ => raise(py, "TabularError", msg, &[]),
+    }
+}
+
+fn file_batch_err(py: Python<'_>, e: FileBatchError) -> PyErr {
+    let msg = e.to_string();
+    match e {
+        FileBatchError::InvalidAction { index, action, .. } => {
+            raise(py, "InvalidActionError", msg, &[("index", obj(py, index)), ("action", obj(py, action))])
+        }
+        FileBatchError::EpisodeOver { index, steps } => {
+            raise(py, "EpisodeOverError", msg, &[("index", obj(py, index)), ("steps", obj(py, steps))])
+        }
+        FileBatchError::Env(inner) => pomdp_env_err(py, &inner),
+        _ => raise(py, "ShapeError", msg, &[]),
+    }
+}
+
+/// N episodes of a `.pomdp` model with their exact beliefs, stepped in one call; the engine
+/// behind `PomdpFileEnv` (N = 1, no autoreset) and `PomdpFileVectorEnv`.
+#[pyclass(module = "finger_pomdp._native", name = "PomdpFileBatch")]
+struct PyFileBatch {
+    inner: FileBatch,
+}
+
+#[pymethods]
+impl PyFileBatch {
+    /// `PomdpFileBatch(text, n, horizon, belief, autoreset)`: `text` is the file's contents.
+    /// A malformed file raises `PomdpParseError` with `.line`; a model too large or a bad
+    /// horizon, `PomdpModelError`.
+    #[new]
+    fn new(
+        py: Python<'_>,
+        text: &str,
+        n: usize,
+        horizon: u32,
+        belief: bool,
+        autoreset: bool,
+    ) -> PyResult<Self> {
+        let model = pomdp_env::PomdpModel::parse(text).map_err(|e| pomdp_env_err(py, &e))?;
+        let inner = FileBatch::new(Arc::new(model), n, horizon, belief, autoreset)
+            .map_err(|e| file_batch_err(py, e))?;
+        Ok(PyFileBatch { inner })
+    }
+
+    fn __len__(&self) -> usize {
+        self.inner.len()
+    }
+
+    #[getter]
+    fn n_states(&self) -> usize {
+        self.inner.model().n_states()
+    }
+
+    #[getter]
+    fn n_actions(&self) -> usize {
+        self.inner.model().n_actions()
+    }
+
+    #[getter]
+    fn n_observations(&self) -> usize {
+        self.inner.model().n_observations()
+    }
+
+    #[getter]
+    fn discount(&self) -> f64 {
+        self.inner.model().discount()
+    }
+
+    /// The names of the states, actions and observations.
+    #[getter]
+    fn names(&self) -> (Vec<String>, Vec<String>, Vec<String>) {
+        let (s, a, o) = self.inner.model().names();
+        (s.to_vec(), a.to_vec(), o.to_vec())
+    }
+
+    /// The expected reward `R(s, a)`.
+    fn reward(&self, py: Python<'_>, state: usize, action: usize) -> PyResult<f64> {
+        let m = self.inner.model();
+        if state >= m.n_states() || action >= m.n_actions() {
+            return Err(shape_err(py, format!("(state {state}, action {action}) is outside the model")));
+        }
+        Ok(m.reward(state, action))
+    }
+
+    /// Resets environment `index` (reseeding it when `seed` is given) and writes its row of
+    /// every output array.
+    #[allow(clippy::too_many_arguments)]
+    #[pyo3(signature = (index, seed, obs, belief, reward, terminated, truncated, state))]
+    fn reset<'py>(
+        &mut self,
+        py: Python<'py>,
+        index: usize,
+        seed: Option<u64>,
+        mut obs: PyReadwriteArray1<'py, i64>,
+        mut belief: Option<PyReadwriteArray2<'py, f32>>,
+        mut reward: PyReadwriteArray1<'py, f64>,
+        mut terminated: PyReadwriteArray1<'py, bool>,
+        mut truncated: PyReadwriteArray1<'py, bool>,
+        mut state: PyReadwriteArray1<'py, i64>,
+    ) -> PyResult<()> {
+        let mut empty = [];
+        let mut out = FileOutputs {
+            obs: c_slice(py, "obs", &mut obs)?,
+            belief: match &mut belief {
+                Some(b) => c_slice(py, "belief", b)?,
+                None => &mut empty,
+            },
+            reward: c_slice(py, "reward", &mut reward)?,
+            terminated: c_slice(py, "terminated", &mut terminated)?,
+            truncated: c_slice(py, "truncated", &mut truncated)?,
+            state: c_slice(py, "state", &mut state)?,
+        };
+        self.inner.reset(index, seed, &mut out).map_err(|e| file_batch_err(py, e))
+    }
+
+    /// Steps every environment; writes the rows of every output array in place.
+    #[allow(clippy::too_many_arguments)]
+    #[pyo3(signature = (actions, obs, belief, reward, terminated, truncated, state))]
+    fn step<'py>(
+        &mut self,
+        py: Python<'py>,
+        actions: PyReadonlyArray1<'py, i64>,
+        mut obs: PyReadwriteArray1<'py, i64>,
+        mut belief: Option<PyReadwriteArray2<'py, f32>>,
+        mut reward: PyReadwriteArray1<'py, f64>,
+        mut terminated: PyReadwriteArray1<'py, bool>,
+        mut truncated: PyReadwriteArray1<'py, bool>,
+        mut state: PyReadwriteArray1<'py, i64>,
+    ) -> PyResult<()> {
+        let actions =
+            actions.as_slice().map_err(|_| shape_err(py, "actions must be a contiguous array".into()))?;
+        let mut empty = [];
+        let mut out = FileOutputs {
+            obs: c_slice(py, "obs", &mut obs)?,
+            belief: match &mut belief {
+                Some(b) => c_slice(py, "belief", b)?,
+                None => &mut empty,
+            },
+            reward: c_slice(py, "reward", &mut reward)?,
+            terminated: c_slice(py, "terminated", &mut terminated)?,
+            truncated: c_slice(py, "truncated", &mut truncated)?,
+            state: c_slice(py, "state", &mut state)?,
+        };
+        let inner = &mut self.inner;
+        let result = py.detach(|| inner.step(actions, &mut out));
+        result.map_err(|e| file_batch_err(py, e))
+    }
+
+    /// The exact belief of environment `index` as a new `float64` array over the states.
+    fn belief<'py>(&self, py: Python<'py>, index: usize) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let env = self.inner.env(index).map_err(|e| file_batch_err(py, e))?;
+        Ok(PyArray1::from_slice(py, env.belief()))
+    }
+
+    /// `Σ γ^t r_t` of environment `index`'s episode so far.
+    fn discounted_return(&self, py: Python<'_>, index: usize) -> PyResult<f64> {
+        Ok(self.inner.env(index).map_err(|e| file_batch_err(py, e))?.discounted_return())
+    }
+
+    /// Steps taken in environment `index`'s episode.
+    fn steps(&self, py: Python<'_>, index: usize) -> PyResult<u32> {
+        Ok(self.inner.env(index).map_err(|e| file_batch_err(py, e))?.steps())
     }
 }
 
@@ -713,6 +869,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyBeliefFilter>()?;
     m.add_class::<PyTabularPomdp>()?;
     m.add_class::<PyTabularFilter>()?;
+    m.add_class::<PyFileBatch>()?;
     add_constants(m)?;
     Ok(())
 }

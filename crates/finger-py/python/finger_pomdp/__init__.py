@@ -11,7 +11,8 @@ Importing the package registers ``"FingerPOMDP-v0"`` with Gymnasium::
 
 Entry points: ``FingerPOMDPEnv``, ``FingerPOMDPVectorEnv``, ``BeliefFilter`` (the Finger filter
 on its own), ``TabularPomdp`` and ``TabularFilter`` (any discrete POMDP, e.g. from a
-``.pomdp`` file), the exceptions in ``finger_pomdp.errors``.
+``.pomdp`` file), ``PomdpFileEnv`` and ``PomdpFileVectorEnv`` (any ``.pomdp`` file as an
+environment, ``"PomdpFile-v0"``), the exceptions in ``finger_pomdp.errors``.
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ from . import errors
 from ._native import BeliefFilter, TabularFilter, TabularPomdp
 from .env import GRID, HORIZON, LEGAL_PAIRS, N_LEGAL_PAIRS, FingerPOMDPEnv
 from .errors import *  # noqa: F401,F403
+from .pomdp_file import PomdpFileEnv, PomdpFileVectorEnv
 from .vector import FingerPOMDPVectorEnv
 
 try:
@@ -40,11 +42,21 @@ if ENV_ID not in gym.registry:
         vector_entry_point="finger_pomdp.vector:FingerPOMDPVectorEnv",
     )
 
+FILE_ENV_ID = "PomdpFile-v0"
+
+if FILE_ENV_ID not in gym.registry:
+    gym.register(
+        id=FILE_ENV_ID,
+        entry_point="finger_pomdp.pomdp_file:PomdpFileEnv",
+        vector_entry_point="finger_pomdp.pomdp_file:PomdpFileVectorEnv",
+    )
+
 ACTIONS = ("left-soft", "left-hard", "right-soft", "right-hard")
 
 __all__ = [
     "ACTIONS",
     "ENV_ID",
+    "FILE_ENV_ID",
     "GRID",
     "HORIZON",
     "LEGAL_PAIRS",
@@ -52,6 +64,8 @@ __all__ = [
     "BeliefFilter",
     "FingerPOMDPEnv",
     "FingerPOMDPVectorEnv",
+    "PomdpFileEnv",
+    "PomdpFileVectorEnv",
     "TabularFilter",
     "TabularPomdp",
     "errors",

@@ -70,6 +70,10 @@ class PomdpParseError(FingerPomdpError, ValueError):
     """A malformed ``.pomdp`` file (``line``, 1-based)."""
 
 
+class PomdpModelError(FingerPomdpError, ValueError):
+    """A ``.pomdp`` model an environment cannot play: too many states, a bad discount or horizon."""
+
+
 __all__ = [
     "FingerPomdpError",
     "InvalidActionError",
@@ -84,4 +88,5 @@ __all__ = [
     "TabularError",
     "TabularImpossibleObservationError",
     "PomdpParseError",
+    "PomdpModelError",
 ]
