@@ -128,6 +128,13 @@ fn fault_mid_move(fault: impl FnOnce(&EmulatorHandle) + Send + 'static) -> (Robo
     let at = h.tcp_pose();
     wait_until("the arm stops", Duration::from_secs(2), || !h.is_moving());
     let end = h.tcp_pose();
+    // The driver's last command word reaches the controller with its next RTDE write, which
+    // may come a cycle after the arm stopped: give the move word (1) up to half a second to be
+    // replaced (a dead link never replaces it, and then the move word is what is recorded).
+    let t0 = Instant::now();
+    while h.with_world(|w| w.input_int(24)) == 1 && t0.elapsed() < Duration::from_millis(500) {
+        std::thread::sleep(Duration::from_millis(2));
+    }
     LAST_WORD.with(|w| w.set(Some((h.with_world(|w| w.input_int(24)), h.program_running()))));
     let stop_m = ((end[0] - at[0]).powi(2) + (end[1] - at[1]).powi(2) + (end[2] - at[2]).powi(2)).sqrt();
     (err, cycles, stop_m)
