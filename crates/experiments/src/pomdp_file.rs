@@ -83,9 +83,15 @@ impl PomdpFileConfig {
         Ok(model)
     }
 
+    /// Refuses a horizon of 0 (the file is checked when it is read).
+    fn validate(&self) -> Result<()> {
+        ensure!(self.horizon > 0, "pomdp.horizon must be at least 1 step");
+        Ok(())
+    }
+
     fn read(&self) -> Result<(Arc<PomdpModel>, String)> {
         ensure!(!self.file.is_empty(), "no model file: set pomdp.file, or pass --domain pomdp:FILE");
-        ensure!(self.horizon > 0, "pomdp.horizon must be at least 1 step");
+        self.validate()?;
         let meta = std::fs::metadata(&self.file).with_context(|| format!("reading {}", self.file))?;
         ensure!(meta.is_file(), "{} is not a file", self.file);
         ensure!(
@@ -182,7 +188,7 @@ impl AgentConfig for FileExpertConfig {
         &mut self.run
     }
     fn validate(&self) -> Result<()> {
-        ensure!(self.pomdp.horizon > 0, "pomdp.horizon must be at least 1 step");
+        self.pomdp.validate()?;
         Ok(self.a3c.validate()?)
     }
     fn threads(&self) -> usize {
@@ -242,7 +248,7 @@ impl AgentConfig for FileDaggerConfig {
         &mut self.run
     }
     fn validate(&self) -> Result<()> {
-        ensure!(self.pomdp.horizon > 0, "pomdp.horizon must be at least 1 step");
+        self.pomdp.validate()?;
         Ok(self.dagger.validate()?)
     }
     fn threads(&self) -> usize {
@@ -287,20 +293,26 @@ fn expert(c: &FileExpertConfig, seed: u64, features: FileFeatures) -> Result<Box
     Ok(Box::new(A3c::new(c.a3c.clone(), c.run.env_steps, seed, make, features)?))
 }
 
-/// A trained expert of a file: its network and what it reads.
-#[derive(Clone, Debug)]
-struct LoadedFileExpert {
-    features: FileFeatures,
-    file_fnv: String,
-    net: MlpActorCritic,
-}
-
-fn load_expert(expert: ExpertRun<'_>) -> Result<LoadedFileExpert> {
+/// Loads the expert of `expert` for DAgger over `model`, the file whose hash is `file_fnv`:
+/// an expert trained on another file (its recorded hash differs) is refused before its
+/// weights are read, so the model is parsed once, from DAgger's own file.
+fn load_expert(
+    expert: ExpertRun<'_>,
+    model: &PomdpModel,
+    file: &PomdpFileConfig,
+) -> Result<MlpExpert<FileFeatures>> {
     let dir = expert.dir;
     let features = features_of(expert.agent)?;
     let run = RunDir::open(dir)?;
     let c: FileExpertConfig = run.config()?;
-    let model = c.pomdp.load().with_context(|| format!("the model of the expert in {}", dir.display()))?;
+    ensure!(
+        c.pomdp.file_fnv == file.file_fnv,
+        "the expert in {} was trained on another file than {} (FNV-1a {} against {})",
+        dir.display(),
+        file.file,
+        c.pomdp.file_fnv,
+        file.file_fnv
+    );
     let shape =
         MlpShape { d_in: model.n_states(), n_actions: model.n_actions(), trunk: c.a3c.hidden.clone() };
     // The initial values are overwritten by the checkpoint; any stream will do.
@@ -309,22 +321,13 @@ fn load_expert(expert: ExpertRun<'_>) -> Result<LoadedFileExpert> {
     read_checkpoint(&run)?
         .load_params(&format!("{}/shared", agents::a3c::PREFIX), net.net_mut().params_mut())
         .with_context(|| format!("loading the expert's weights from {}", dir.display()))?;
-    Ok(LoadedFileExpert { features, file_fnv: c.pomdp.file_fnv, net })
+    Ok(MlpExpert::new(net, features))
 }
 
 fn dagger(c: &FileDaggerConfig, seed: u64, run: Option<ExpertRun<'_>>) -> Result<Box<dyn Trainer>> {
     let run = run.context("DAgger imitates an expert run: pass --expert RUN_DIR")?;
     let model = c.pomdp.load()?;
-    let e = load_expert(run)?;
-    ensure!(
-        e.file_fnv == c.pomdp.file_fnv,
-        "the expert in {} was trained on another file than {} (FNV-1a {} against {})",
-        run.dir.display(),
-        c.pomdp.file,
-        e.file_fnv,
-        c.pomdp.file_fnv
-    );
-    let expert = MlpExpert::new(e.net, e.features);
+    let expert = load_expert(run, &model, &c.pomdp)?;
     Ok(Box::new(Dagger::new(c.dagger.clone(), seed, c.pomdp.factory(model)?, expert)?))
 }
 

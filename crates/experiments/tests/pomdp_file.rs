@@ -170,7 +170,8 @@ fn the_file_agents_train_imitate_and_report_the_discounted_return() {
         d.join("g").to_str().unwrap(),
     ]);
     assert!(refused(&o).contains("--domain pomdp:FILE"));
-    // The expert's file changed since it was trained: resuming or imitating it is refused.
+    // The expert's file changed since it was trained: DAgger on the changed file is refused
+    // (its hash is no longer the expert's).
     std::fs::write(&file, tiger().replace("-100", "-50")).unwrap();
     let o = run(&[
         "train",
@@ -185,6 +186,6 @@ fn the_file_agents_train_imitate_and_report_the_discounted_return() {
         "--out",
         d.join("changed").to_str().unwrap(),
     ]);
-    assert!(refused(&o).contains("changed since"));
+    assert!(refused(&o).contains("another file"));
     std::fs::remove_dir_all(&d).unwrap();
 }
