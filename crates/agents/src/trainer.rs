@@ -264,7 +264,8 @@ pub fn evaluate_batched<E: Env>(
             truncations += u64::from(step.truncated);
             total_len += lengths[j];
             total_ret += returns[j];
-            total_discounted += discounted[j].0;
+            // An environment that shapes its step rewards knows the problem's own return.
+            total_discounted += envs[j].discounted_return().unwrap_or(discounted[j].0);
             if next < episodes {
                 obs[j] = envs[j].reset(Some(eval_episode_seed(seed, next))).map_err(AgentsError::env)?;
                 ids[j] = next;

@@ -151,10 +151,10 @@ impl Domain {
     pub const ALL: [Domain; 3] = [Domain::Finger, Domain::RockSample, Domain::PomdpFile];
 
     /// Whether the evaluations of the domain's runs record the mean discounted return that
-    /// `agents`' evaluation reports (`eval/discounted_return`). RockSample's runs record it
-    /// through their own wrapper instead, because their training rewards are shaped.
+    /// `agents`' evaluation reports (`eval/discounted_return`): the problem's own, also where
+    /// the training rewards are shaped (RockSample's experts).
     pub fn records_discounted_return(self) -> bool {
-        self == Domain::PomdpFile
+        self != Domain::Finger
     }
 
     /// The name `--domain` and the listing use.

@@ -37,8 +37,6 @@ enum Command {
     /// List the agents: name, the expert each imitates, its rows of Fig. 2 (`--json`: the
     /// registry as `cargo xtask reproduce-figures` reads it).
     Agents(AgentsArgs),
-    /// Discounted return and exit rate of a RockSample run's latest checkpoint (one JSON line).
-    RocksampleEval(experiments::rocksample_results::RockEvalArgs),
     /// Draw an RTDE soak's figure (latency per window, memory over time) from the record
     /// `rtde-soak run` wrote, to `<out>.png` and `<out>.svg`.
     SoakFigure(experiments::soak_figure::SoakFigureArgs),
@@ -111,7 +109,6 @@ fn main() -> Result<()> {
             }
             Ok(())
         }
-        Command::RocksampleEval(args) => experiments::rocksample_results::eval(&args),
         Command::SoakFigure(args) => experiments::soak_figure::run(&args),
         Command::BuildInfo(args) => {
             let b = experiments::provenance::BUILD;

@@ -8,20 +8,17 @@
 //!   on every step the learner visits, in the encoding it was trained on.
 //!
 //! Every agent runs on a [`RockRunEnv`]: a [`RockBeliefEnv`] (the simulator and its exact
-//! belief, tracked at every step; about 100 ns) that can also record each finished episode's
-//! outcome. The trainers' own evaluation counts successes (an episode that ends by exiting
-//! east, the only terminal step with a positive reward); the RockSample literature reports
-//! the discounted return `Σ γ^t r_t`, so [`evaluate_run`] (the `rocksample-eval` command)
-//! rebuilds a run's trainer with recording environments and reports its mean and standard
-//! deviation over the evaluation episodes, and the exit rate.
+//! belief, tracked at every step; about 100 ns) whose training rewards the experts' recipe
+//! may shape. The RockSample literature reports the discounted return `Σ γ^t r_t` in the
+//! problem's own rewards, so the environment names its discount and reports that return
+//! (`rl_core::Env::discounted_return`), and `agents`' evaluation puts it on the curve and in
+//! the manifest (`eval/discounted_return`) whatever the shaping. The trainers' own success
+//! count is the exit rate: an episode that ends by exiting east, the only terminal step with
+//! a positive reward.
 //!
 //! The defaults are the recipe of `configs/rocksample/<agent>.json` (the tests check they are
 //! the same). A3C's discount is the problem's 0.95, so that the critic estimates exactly the
 //! return that is measured.
-
-use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::{Arc, Mutex};
 
 use agents::Trainer;
 use agents::a3c::{A3c, A3cConfig};
@@ -34,11 +31,11 @@ use agents::{MlpActorCritic, MlpShape};
 use anyhow::{Context, Result, bail, ensure};
 use rl_core::{Env, EnvSpec, Privileged, Step};
 use rock_sample::{
-    BeliefInput, ILLEGAL_PENALTY, RockBeliefEnv, RockObs, RockSample, RockSampleError, mean_std,
+    BeliefInput, ILLEGAL_PENALTY, RockBeliefEnv, RockObs, RockSample, RockSampleError,
 };
 use serde::{Deserialize, Serialize};
 
-use crate::contract::{self, Agent, AgentConfig, Domain, Entry, ExpertRun, PolicySpec, Row, RunConfig};
+use crate::contract::{Agent, AgentConfig, Domain, Entry, ExpertRun, PolicySpec, Row, RunConfig};
 use crate::run::{RunDir, read_checkpoint};
 
 /// A standard instance, by the name its configs use.
@@ -87,71 +84,20 @@ impl RockBeliefForm {
     }
 }
 
-/// How one evaluation episode ended.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Outcome {
-    /// `Σ_t γ^t r_t`.
-    pub discounted: f64,
-    /// Whether the rover left by the east edge.
-    pub exited: bool,
-    /// Steps taken.
-    pub steps: u32,
-}
-
-/// Where recording environments put their finished episodes: shared by every environment of a
-/// trainer (its training and its evaluation environments come from one factory), it keeps
-/// outcomes only while it is switched on, so that [`Recording`] can take exactly the episodes
-/// of one evaluation.
-#[derive(Clone, Debug, Default)]
-pub struct Sink(Arc<SinkState>);
-
-#[derive(Debug, Default)]
-struct SinkState {
-    on: AtomicBool,
-    outcomes: Mutex<Vec<Outcome>>,
-}
-
-impl Sink {
-    /// A sink that keeps every outcome from the start.
-    pub fn recording() -> Sink {
-        let s = Sink::default();
-        s.set_recording(true);
-        s
-    }
-
-    /// Switches recording on or off.
-    pub fn set_recording(&self, on: bool) {
-        self.0.on.store(on, Ordering::SeqCst);
-    }
-
-    fn push(&self, outcome: Outcome) {
-        if self.0.on.load(Ordering::SeqCst) {
-            // A poisoned sink only means another evaluation thread panicked; keep counting.
-            self.0.outcomes.lock().unwrap_or_else(std::sync::PoisonError::into_inner).push(outcome);
-        }
-    }
-
-    /// The outcomes recorded so far, emptying the sink.
-    pub fn take(&self) -> Vec<Outcome> {
-        std::mem::take(&mut *self.0.outcomes.lock().unwrap_or_else(std::sync::PoisonError::into_inner))
-    }
-}
-
 /// The environment every RockSample agent runs on: the simulator with its exact belief
-/// ([`RockBeliefEnv`]; its privileged features are the belief) and, for [`evaluate_run`], a
-/// sink for the outcome of each finished episode.
+/// ([`RockBeliefEnv`]; its privileged features are the belief), its step rewards changed by
+/// the experts' training shaping, its discounted return the problem's own.
 #[derive(Clone, Debug)]
 pub struct RockRunEnv {
     env: RockBeliefEnv,
     shaping: Shaping,
-    sink: Option<Sink>,
 }
 
 impl RockRunEnv {
     /// An environment over `model` whose privileged features are the belief in `form`, its
-    /// training rewards changed by `shaping` (the recorded discounted returns are not).
-    pub fn new(model: RockSample, form: RockBeliefForm, shaping: Shaping, sink: Option<Sink>) -> RockRunEnv {
-        RockRunEnv { env: RockBeliefEnv::from_model(model, form.input()), shaping, sink }
+    /// training rewards changed by `shaping` (its discounted return is not).
+    pub fn new(model: RockSample, form: RockBeliefForm, shaping: Shaping) -> RockRunEnv {
+        RockRunEnv { env: RockBeliefEnv::from_model(model, form.input()), shaping }
     }
 
     /// The simulator and its belief.
@@ -171,22 +117,17 @@ impl Env for RockRunEnv {
     }
     fn step(&mut self, action: usize) -> Result<Step<RockObs>, RockSampleError> {
         let mut step = self.env.step(action)?;
-        if step.done()
-            && let Some(sink) = &self.sink
-        {
-            let outcome = Outcome {
-                discounted: self.env.discounted_return(),
-                // The only terminal step with a positive reward is the exit.
-                exited: step.terminated && step.reward > 0.0,
-                steps: self.env.sim().steps(),
-            };
-            sink.push(outcome);
-        }
         if step.terminated && f64::from(step.reward) == ILLEGAL_PENALTY {
             step.reward = self.shaping.illegal_reward;
         }
         step.reward *= self.shaping.reward_scale;
         Ok(step)
+    }
+    fn discount(&self) -> Option<f64> {
+        Some(self.env.sim().model().discount())
+    }
+    fn discounted_return(&self) -> Option<f64> {
+        Some(self.env.discounted_return())
     }
 }
 
@@ -453,19 +394,18 @@ fn factory(
     instance: Instance,
     form: RockBeliefForm,
     shaping: Shaping,
-    sink: Option<Sink>,
 ) -> EnvFactory<RockRunEnv> {
     let model = instance.model();
-    Box::new(move || RockRunEnv::new(model.clone(), form, shaping, sink.clone()))
+    Box::new(move || RockRunEnv::new(model.clone(), form, shaping))
 }
 
-fn pomdp_expert(c: &RockPomdpExpertConfig, seed: u64, sink: Option<Sink>) -> Result<Box<dyn Trainer>> {
-    let make = factory(c.instance, c.belief, c.shaping, sink);
+fn pomdp_expert(c: &RockPomdpExpertConfig, seed: u64, _: Option<ExpertRun<'_>>) -> Result<Box<dyn Trainer>> {
+    let make = factory(c.instance, c.belief, c.shaping);
     Ok(Box::new(A3c::new(c.a3c.clone(), c.run.env_steps, seed, make, RockFeatures::Belief(c.belief))?))
 }
 
-fn mdp_expert(c: &RockMdpExpertConfig, seed: u64, sink: Option<Sink>) -> Result<Box<dyn Trainer>> {
-    let make = factory(c.instance, RockBeliefForm::Marginals, c.shaping, sink);
+fn mdp_expert(c: &RockMdpExpertConfig, seed: u64, _: Option<ExpertRun<'_>>) -> Result<Box<dyn Trainer>> {
+    let make = factory(c.instance, RockBeliefForm::Marginals, c.shaping);
     Ok(Box::new(A3c::new(c.a3c.clone(), c.run.env_steps, seed, make, RockFeatures::State)?))
 }
 
@@ -515,7 +455,6 @@ fn dagger(
     c: &RockDaggerConfig,
     seed: u64,
     run: Option<ExpertRun<'_>>,
-    sink: Option<Sink>,
 ) -> Result<Box<dyn Trainer>> {
     let run = run.context("DAgger imitates an expert run: pass --expert RUN_DIR")?;
     let e = LoadedRockExpert::load(run)?;
@@ -531,116 +470,17 @@ fn dagger(
     Ok(Box::new(Dagger::new(
         c.dagger.clone(),
         seed,
-        factory(c.instance, RockBeliefForm::Marginals, Shaping::NONE, sink),
+        factory(c.instance, RockBeliefForm::Marginals, Shaping::NONE),
         expert,
     )?))
 }
 
-/// The curve column of a RockSample run's evaluation: the mean over its episodes of the
-/// discounted return `Σ γ^t r_t` (the problem's own rewards, no shaping), under the name every
-/// domain measured by it uses.
-pub use crate::contract::DISCOUNTED_RETURN;
-
-/// A RockSample trainer whose evaluations also measure the discounted return: its
-/// environments record into a [`Sink`] that is switched on only during [`Trainer::evaluate`],
-/// and the mean over that evaluation's episodes is the last metric ([`DISCOUNTED_RETURN`]) of
-/// the next [`Trainer::take_metrics`] (the training loop takes the metrics right after each
-/// evaluation, so every curve row holds the return of its own evaluation; `NaN` when no
-/// evaluation came between two calls). Everything else is the wrapped trainer's.
-struct Recording {
-    inner: Box<dyn Trainer>,
-    sink: Sink,
-    last: Option<f64>,
-}
-
-impl Recording {
-    /// Wraps `inner`, whose environments record into `sink`.
-    fn new(inner: Box<dyn Trainer>, sink: Sink) -> Recording {
-        sink.set_recording(false);
-        Recording { inner, sink, last: None }
-    }
-}
-
-impl Trainer for Recording {
-    fn threads(&self) -> usize {
-        self.inner.threads()
-    }
-    fn env_steps(&self) -> u64 {
-        self.inner.env_steps()
-    }
-    fn train_until(&mut self, target: u64, progress: &mut dyn FnMut(u64)) -> agents::Result<()> {
-        self.inner.train_until(target, progress)
-    }
-    fn evaluate(&mut self, episodes: u64, seed: u64, greedy: bool) -> agents::Result<agents::EvalStats> {
-        // Training and evaluation are not concurrent (A3C joins its workers before it
-        // returns from `train_until`), so what is recorded now is this evaluation's.
-        self.sink.take();
-        self.sink.set_recording(true);
-        let stats = self.inner.evaluate(episodes, seed, greedy);
-        self.sink.set_recording(false);
-        let stats = stats?;
-        let outcomes = self.sink.take();
-        if outcomes.len() as u64 != stats.episodes {
-            return Err(agents::AgentsError::Env(
-                format!("{} episodes recorded for {} evaluated", outcomes.len(), stats.episodes).into(),
-            ));
-        }
-        let returns: Vec<f64> = outcomes.iter().map(|o| o.discounted).collect();
-        self.last = Some(mean_std(&returns).0);
-        Ok(stats)
-    }
-    fn metric_names(&self) -> Vec<String> {
-        let mut names = self.inner.metric_names();
-        names.push(DISCOUNTED_RETURN.to_string());
-        names
-    }
-    fn take_metrics(&mut self) -> Vec<f64> {
-        let mut m = self.inner.take_metrics();
-        m.push(self.last.take().unwrap_or(f64::NAN));
-        m
-    }
-    fn checkpoint(&self) -> agents::Result<agents::Checkpoint> {
-        self.inner.checkpoint()
-    }
-    fn restore(&mut self, checkpoint: &agents::Checkpoint) -> agents::Result<()> {
-        self.inner.restore(checkpoint)
-    }
-    fn phase_times(&self) -> agents::profile::PhaseTimes {
-        self.inner.phase_times()
-    }
-}
-
-fn recording(build: impl FnOnce(Option<Sink>) -> Result<Box<dyn Trainer>>) -> Result<Box<dyn Trainer>> {
-    let sink = Sink::default();
-    Ok(Box::new(Recording::new(build(Some(sink.clone()))?, sink)))
-}
-
-fn build_pomdp_expert(
-    c: &RockPomdpExpertConfig,
-    seed: u64,
-    _: Option<ExpertRun<'_>>,
-) -> Result<Box<dyn Trainer>> {
-    recording(|s| pomdp_expert(c, seed, s))
-}
-
-fn build_mdp_expert(
-    c: &RockMdpExpertConfig,
-    seed: u64,
-    _: Option<ExpertRun<'_>>,
-) -> Result<Box<dyn Trainer>> {
-    recording(|s| mdp_expert(c, seed, s))
-}
-
-fn build_dagger(c: &RockDaggerConfig, seed: u64, expert: Option<ExpertRun<'_>>) -> Result<Box<dyn Trainer>> {
-    recording(|s| dagger(c, seed, expert, s))
-}
-
 // The same agents on a second domain. Their runs are not Finger policies; their rows are
-// RockSample's (its own figure and table, never Fig. 2), and `experiments rocksample-eval RUN`
+// RockSample's (its own figure and table, never Fig. 2), and `experiments eval RUN --greedy`
 // evaluates them. Their claims are targets of ours (against SARSOP and QMDP), not the paper's.
 
 const ROCKSAMPLE: PolicySpec =
-    PolicySpec::OtherDomain { domain: "RockSample", eval: "experiments rocksample-eval RUN" };
+    PolicySpec::OtherDomain { domain: "RockSample", eval: "experiments eval RUN --greedy" };
 
 /// `rocksample-pomdp-expert`: A3C on the exact belief.
 pub static POMDP_EXPERT: Entry<RockPomdpExpertConfig> = Entry {
@@ -649,7 +489,7 @@ pub static POMDP_EXPERT: Entry<RockPomdpExpertConfig> = Entry {
     domain: Domain::RockSample,
     expert: None,
     defaults: RockPomdpExpertConfig::default,
-    build: build_pomdp_expert,
+    build: pomdp_expert,
     policy: |_| ROCKSAMPLE,
     rows: &[Row {
         name: "rocksample-pomdp-expert",
@@ -665,7 +505,7 @@ pub static MDP_EXPERT: Entry<RockMdpExpertConfig> = Entry {
     domain: Domain::RockSample,
     expert: None,
     defaults: RockMdpExpertConfig::default,
-    build: build_mdp_expert,
+    build: mdp_expert,
     policy: |_| ROCKSAMPLE,
     rows: &[Row {
         name: "rocksample-mdp-expert",
@@ -681,7 +521,7 @@ pub static DAGGER_POMDP: Entry<RockDaggerConfig> = Entry {
     domain: Domain::RockSample,
     expert: Some(&POMDP_EXPERT),
     defaults: RockDaggerConfig::default,
-    build: build_dagger,
+    build: dagger,
     policy: |_| ROCKSAMPLE,
     rows: &[
         Row {
@@ -704,7 +544,7 @@ pub static DAGGER_MDP: Entry<RockDaggerConfig> = Entry {
     domain: Domain::RockSample,
     expert: Some(&MDP_EXPERT),
     defaults: RockDaggerConfig::default,
-    build: build_dagger,
+    build: dagger,
     policy: |_| ROCKSAMPLE,
     rows: &[
         Row {
@@ -720,122 +560,37 @@ pub static DAGGER_MDP: Entry<RockDaggerConfig> = Entry {
     ],
 };
 
-/// The discounted-return evaluation of a run.
-#[derive(Clone, Debug, PartialEq, Serialize)]
-pub struct RockEval {
-    /// The agent.
-    pub agent: String,
-    /// The run's seed.
-    pub seed: u64,
-    /// Environment steps it trained for.
-    pub env_steps: u64,
-    /// Its training wall time.
-    pub wall_s: f64,
-    /// Evaluation episodes.
-    pub episodes: u64,
-    /// Greedy actions (or sampled).
-    pub greedy: bool,
-    /// Mean of `Σ γ^t r_t` over the episodes.
-    pub discounted_mean: f64,
-    /// Its standard deviation over the episodes (sample, `n − 1`).
-    pub discounted_std: f64,
-    /// Fraction of episodes that exit east.
-    pub exit_rate: f64,
-    /// Mean episode length.
-    pub mean_length: f64,
-}
-
-/// Evaluates the latest checkpoint of the RockSample run in `dir`, a run of `agent` (the
-/// caller found it from the manifest, `registry::find`), on `episodes` episodes (seeded as
-/// `experiments eval` seeds them), in the run's greedy or sampled mode.
-pub fn evaluate_run(
-    dir: &Path,
-    agent: &'static dyn Agent,
-    episodes: u64,
-    seed: Option<u64>,
-) -> Result<RockEval> {
-    ensure!(episodes > 0, "--episodes must be at least 1");
-    let run = RunDir::open(dir)?;
-    let m = run.manifest()?;
-    let sink = Sink::recording();
-    let s = Some(sink.clone());
-    let expert_dir = m.expert.as_ref().map(PathBuf::from);
-    let expert = match (agent.expert(), expert_dir.as_deref()) {
-        (Some(a), Some(dir)) => Some(ExpertRun { dir, agent: a }),
-        _ => None,
-    };
-    let is = |entry: &'static dyn Agent| agent == entry;
-    let (mut trainer, greedy) = if is(&POMDP_EXPERT) {
-        let c: RockPomdpExpertConfig = run.config()?;
-        (pomdp_expert(&c, m.seed, s)?, c.run.eval_greedy)
-    } else if is(&MDP_EXPERT) {
-        let c: RockMdpExpertConfig = run.config()?;
-        (mdp_expert(&c, m.seed, s)?, c.run.eval_greedy)
-    } else if is(&DAGGER_POMDP) || is(&DAGGER_MDP) {
-        let c: RockDaggerConfig = run.config()?;
-        (dagger(&c, m.seed, expert, s)?, c.run.eval_greedy)
-    } else {
-        bail!("{} holds a {} run, not a RockSample agent", dir.display(), m.agent)
-    };
-    trainer.restore(&read_checkpoint(&run)?)?;
-    let seed = seed.unwrap_or(contract::eval_seed(m.seed));
-    let stats = trainer.evaluate(episodes, seed, greedy)?;
-    let outcomes = sink.take();
-    ensure!(
-        outcomes.len() as u64 == stats.episodes,
-        "internal: {} episodes recorded for {} evaluated",
-        outcomes.len(),
-        stats.episodes
-    );
-    let returns: Vec<f64> = outcomes.iter().map(|o| o.discounted).collect();
-    let (mean, std) = mean_std(&returns);
-    let n = outcomes.len().max(1) as f64;
-    Ok(RockEval {
-        agent: m.agent,
-        seed: m.seed,
-        env_steps: m.env_steps,
-        wall_s: m.wall_s,
-        episodes: stats.episodes,
-        greedy,
-        discounted_mean: mean,
-        discounted_std: std,
-        exit_rate: outcomes.iter().filter(|o| o.exited).count() as f64 / n,
-        mean_length: outcomes.iter().map(|o| f64::from(o.steps)).sum::<f64>() / n,
-    })
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
     use rock_sample::{Action, DISCOUNT};
 
     #[test]
-    fn shaping_changes_the_training_rewards_and_not_the_recorded_return() {
+    fn shaping_changes_the_training_rewards_and_not_the_discounted_return() {
         let model = RockSample::instance_4_4();
-        let sink = Sink::recording();
-        let mut env =
-            RockRunEnv::new(model.clone(), RockBeliefForm::Marginals, Shaping::default(), Some(sink.clone()));
+        let mut env = RockRunEnv::new(model.clone(), RockBeliefForm::Marginals, Shaping::default());
+        assert_eq!(env.discount(), Some(DISCOUNT));
         let k = model.k();
         // East three times, then exit: +10 at step 4, scaled to +1 in training.
         env.reset(Some(0)).unwrap();
         for t in 0..4 {
             let step = env.step(Action::East.index(k)).unwrap();
             assert_eq!(step.reward, if t == 3 { 1.0 } else { 0.0 });
+            assert_eq!(step.terminated, t == 3);
         }
+        let exited = env.discounted_return().unwrap();
+        assert!((exited - 10.0 * DISCOUNT.powi(3)).abs() < 1e-12, "{exited}");
         // An illegal first action: −100 in the problem, −10 × 0.1 in training.
         env.reset(Some(1)).unwrap();
+        assert_eq!(env.discounted_return(), Some(0.0));
         assert_eq!(env.step(Action::West.index(k)).unwrap().reward, -1.0);
-        let got = sink.take();
-        assert_eq!(got.len(), 2);
-        assert!((got[0].discounted - 10.0 * DISCOUNT.powi(3)).abs() < 1e-12);
-        assert!(got[0].exited && got[0].steps == 4);
-        assert_eq!((got[1].discounted, got[1].exited, got[1].steps), (ILLEGAL_PENALTY, false, 1));
+        assert_eq!(env.discounted_return(), Some(ILLEGAL_PENALTY));
     }
 
     #[test]
     fn the_state_features_are_the_cell_one_hot_and_the_rocks() {
         let model = RockSample::instance_4_4();
-        let mut env = RockRunEnv::new(model.clone(), RockBeliefForm::Marginals, Shaping::NONE, None);
+        let mut env = RockRunEnv::new(model.clone(), RockBeliefForm::Marginals, Shaping::NONE);
         env.reset(Some(4)).unwrap();
         let obs = env.step(Action::North.index(model.k())).unwrap().obs;
         let f = RockFeatures::State;
@@ -853,30 +608,23 @@ mod tests {
     }
 
     #[test]
-    fn the_recorded_return_is_that_of_the_evaluation_episodes_only() {
+    fn evaluation_reports_the_problems_return_not_the_shaped_one() {
         let c = RockPomdpExpertConfig {
             instance: Instance::R4x4,
             a3c: A3cConfig { workers: 1, envs_per_worker: 2, hidden: vec![8], ..rock_a3c() },
             ..Default::default()
         };
-        let mut wrapped = build_pomdp_expert(&c, 5, None).unwrap();
-        let names = wrapped.metric_names();
-        assert_eq!(names.last().map(String::as_str), Some(DISCOUNTED_RETURN));
-        // The same trainer without the wrapper, recording everything: the same episodes.
-        let sink = Sink::recording();
-        let mut plain = pomdp_expert(&c, 5, Some(sink.clone())).unwrap();
-        plain.evaluate(7, 3, true).unwrap();
-        let want = mean_std(&sink.take().iter().map(|o| o.discounted).collect::<Vec<_>>()).0;
-        wrapped.evaluate(7, 3, true).unwrap();
-        let m = wrapped.take_metrics();
-        assert_eq!(m.len(), names.len());
-        assert_eq!(m.last().copied(), Some(want));
-        // Training episodes are not recorded (an evaluation would refuse a count that is not
-        // its own), and a row without an evaluation has no return.
-        wrapped.train_until(400, &mut |_| {}).unwrap();
-        assert!(wrapped.take_metrics().last().unwrap().is_nan());
-        wrapped.evaluate(4, 3, true).unwrap();
-        assert!(wrapped.take_metrics().last().unwrap().is_finite());
+        let mut t = pomdp_expert(&c, 5, None).unwrap();
+        let e = t.evaluate(7, 3, true).unwrap();
+        // The same episodes on unshaped environments: the same actions (the policy reads the
+        // belief, not the rewards), so the same discounted return.
+        let plain = RockPomdpExpertConfig { shaping: Shaping::NONE, ..c };
+        let want = pomdp_expert(&plain, 5, None).unwrap().evaluate(7, 3, true).unwrap();
+        let got = e.mean_discounted_return.unwrap();
+        assert_eq!(Some(got), want.mean_discounted_return);
+        // The shaped step rewards are a tenth of the problem's (an illegal action's, −10 × 0.1
+        // against −100), so their sum differs wherever it is not 0.
+        assert!(e.mean_return == 0.0 || e.mean_return != want.mean_return, "{e:?} {want:?}");
     }
 
     #[test]

@@ -5,13 +5,13 @@
 //!
 //! The RockSample literature measures the discounted return `Σ γ^t r_t` (γ = 0.95), so the
 //! figure plots the curve column [`DISCOUNTED_RETURN`] (the mean over each evaluation's
-//! greedy episodes, recorded by [`crate::rocksample`]'s recording trainer) against
+//! greedy episodes, which `agents`' evaluation reports for every domain measured by it) against
 //! environment steps, mean over seeds with a 95% bootstrap band, and the table reports the
 //! same quantity at each run's final evaluation (`final_eval.metrics` of its manifest). Two
 //! horizontal references: the QMDP upper bound at the start belief, computed here by
 //! `rock_sample::Qmdp`, and the discounted return of a SARSOP policy measured for this project
 //! on the same instance ([`sarsop`]: on the solver's own file for (7,8), on this crate's model
-//! written in Cassandra's format for (4,4) and (5,5)). `experiments rocksample-eval` ([`eval`])
+//! written in Cassandra's format for (4,4) and (5,5)). `experiments eval RUN --greedy`
 //! measures one run the same way.
 
 use std::collections::BTreeMap;
@@ -27,8 +27,8 @@ use crate::curve;
 use crate::figures::{self, AgentCurves, LegendCorner, Reference, RowStyle, YAxis};
 use crate::registry;
 use crate::results::{self, LoadedRun, Spread};
-use crate::rocksample::{self, DISCOUNTED_RETURN, Instance};
-use crate::run::RunDir;
+use crate::contract::DISCOUNTED_RETURN;
+use crate::rocksample::Instance;
 
 /// The discounted return of a SARSOP policy on RockSample(7,8), measured for this project
 /// (`docs/results/rocksample.md`, "SARSOP on the same instance"): the solver of Kurniawati,
@@ -337,27 +337,6 @@ pub fn write_all(runs_dir: &Path, out_dir: &Path, preamble: &str) -> Result<Rock
     crate::durable::write(&out_dir.join("results.json"), json.as_bytes())?;
     crate::durable::write(&out_dir.join("results.md"), md.as_bytes())?;
     Ok(results)
-}
-
-/// `experiments rocksample-eval`: the discounted return of a RockSample run.
-#[derive(clap::Args, Debug)]
-pub struct RockEvalArgs {
-    /// The run directory.
-    pub dir: std::path::PathBuf,
-    /// Evaluation episodes.
-    #[arg(long, default_value_t = 1000)]
-    pub episodes: u64,
-    /// The evaluation seed (default: the run's own evaluation seed).
-    #[arg(long)]
-    pub seed: Option<u64>,
-}
-
-/// Runs `experiments rocksample-eval`: one JSON line on stdout.
-pub fn eval(args: &RockEvalArgs) -> Result<()> {
-    let agent = registry::find(&RunDir::open(&args.dir)?.manifest()?.agent)?;
-    let e = rocksample::evaluate_run(&args.dir, agent, args.episodes, args.seed)?;
-    println!("{}", serde_json::to_string(&e)?);
-    Ok(())
 }
 
 #[cfg(test)]

@@ -600,7 +600,8 @@ pub fn eval(args: &EvalArgs) -> Result<()> {
         episodes: e.episodes,
         seed,
         greedy: args.greedy,
-        metrics: Default::default(),
+        // The domain's own return, where it is measured by one (RockSample, a `.pomdp` file).
+        metrics: e.mean_discounted_return.map(|r| (DISCOUNTED_RETURN.to_string(), r)).into_iter().collect(),
     };
     let baseline = |p| -> Result<Baseline> {
         let s = scripted::evaluate(p, args.episodes, seed)?;

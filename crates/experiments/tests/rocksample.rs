@@ -1,6 +1,6 @@
 //! The RockSample agents through the command line, on RockSample(4,4) with tiny budgets: each
 //! expert trains and writes a complete run, DAgger learns from each expert run (16-step and
-//! full history), `rocksample-eval` prints the discounted return of every run, and a DAgger
+//! full history), `eval` prints the discounted return of every run (the one its final evaluation recorded), and a DAgger
 //! agent refuses an expert of the other kind or of another instance.
 
 mod common;
@@ -51,14 +51,17 @@ const DAGGER: &str = r#"{
 }"#;
 
 fn discounted(dir: &Path) -> serde_json::Value {
-    let o = ok(run(&["rocksample-eval", dir.to_str().unwrap(), "--episodes", "20"]));
+    let o = ok(run(&["eval", dir.to_str().unwrap(), "--episodes", "20", "--greedy"]));
     let line: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
-    let mean = line["discounted_mean"].as_f64().unwrap();
+    let mean = line["metrics"]["eval/discounted_return"].as_f64().unwrap();
     // Every return lies between an illegal first action (-100) and eight good samples and
     // an exit at once (a loose bound).
     assert!((-100.0..=100.0).contains(&mean), "{line}");
-    assert!(line["discounted_std"].as_f64().unwrap() >= 0.0);
     assert_eq!(line["episodes"], 20);
+    // The final evaluation was these episodes (20, greedy, the run's evaluation seed), so its
+    // recorded return is this one, up to the order of the sum (the batch widths may differ).
+    let recorded = manifest(dir)["final_eval"]["metrics"]["eval/discounted_return"].as_f64().unwrap();
+    assert!((recorded - mean).abs() < 1e-9, "{recorded} {line}");
     line
 }
 

@@ -75,6 +75,14 @@ pub trait Env {
     fn discount(&self) -> Option<f64> {
         None
     }
+
+    /// The discounted return of the episode so far in the problem's own rewards, for an
+    /// environment whose step rewards are not those (shaped for training, as RockSample's
+    /// experts' are); evaluation reports it at each episode's end. `None`, the default: the
+    /// step rewards are the problem's, and evaluation sums them with [`Env::discount`].
+    fn discounted_return(&self) -> Option<f64> {
+        None
+    }
 }
 
 /// Ground truth only a simulator has: the input of a full-state expert or asymmetric critic.
