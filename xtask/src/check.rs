@@ -3,11 +3,11 @@
 //!
 //! - `check-results DIR`: every file a reader opens is well-formed — both PNGs decode, both SVGs
 //!   parse as XML with an `<svg>` root, `results.json` has the schema the table is built from
-//!   (every row of Fig. 2 the `experiments` registry lists, one value per seed, rates in
-//!   [0, 1]) and `results.md` holds the table. A RockSample sweep's directory (its
-//!   `results.json` says `"domain": "rocksample"`) is checked the same way for its own files:
-//!   `rocksample.{png,svg}`, the table of every RockSample row with the discounted returns, exit
-//!   rates and the reference values.
+//!   (every row of the domain the `experiments` registry lists, one value per seed, rates in
+//!   [0, 1], a discounted return for a domain measured by one, its references) and
+//!   `results.md` holds the table. The domain is the one `results.json` names (`"domain"`;
+//!   a table without the field is Finger's), its figure's files those the registry names
+//!   (Finger: `fig2.{png,svg}` and Fig. 4; RockSample: `rocksample.{png,svg}`).
 //!   With `--expect-commit SHA` it also requires every run's manifest to record exactly that
 //!   commit: CI passes `git rev-parse HEAD` of its clean clone, so a run that records `-dirty`
 //!   or another commit has a wrong provenance.
@@ -22,7 +22,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result, bail, ensure};
 use serde::Deserialize;
 
-use crate::reproduce::{self, Domain, MergeArgs, ReproduceArgs};
+use crate::reproduce::{self, MergeArgs, ReproduceArgs};
 use crate::workspace::root;
 
 #[derive(clap::Args, Debug)]
@@ -45,8 +45,26 @@ pub struct CheckShardsArgs {
 /// The part of `results.json` a reader relies on (`experiments::results::Results`).
 #[derive(Deserialize, Debug)]
 struct Results {
+    /// Absent from tables written before every domain had one: Finger's.
+    #[serde(default = "finger")]
+    domain: String,
+    #[serde(default)]
+    measure: Option<String>,
+    #[serde(default)]
+    references: Vec<ReferenceValue>,
     agents: Vec<AgentRow>,
     incomplete: Vec<String>,
+}
+
+fn finger() -> String {
+    "finger".to_string()
+}
+
+#[derive(Deserialize, Debug)]
+struct ReferenceValue {
+    label: String,
+    level: f64,
+    source: String,
 }
 
 #[derive(Deserialize, Debug)]
@@ -60,6 +78,7 @@ struct Spread {
 fn check_spread(agent: &str, what: &str, s: &Spread, n: usize) -> Result<()> {
     ensure!(s.per_seed.len() == n, "{agent}: {what} has {} values for {n} seeds", s.per_seed.len());
     ensure!(s.mean.is_finite() && s.std.is_finite() && s.std >= 0.0, "{agent}: {what} is not finite");
+    ensure!(s.per_seed.iter().all(|v| v.is_finite()), "{agent}: {what} has a value that is not finite");
     Ok(())
 }
 
@@ -68,8 +87,11 @@ struct AgentRow {
     agent: String,
     seeds: Vec<u64>,
     final_success: Spread,
+    final_discounted_return: Option<Spread>,
     final_mean_length: Spread,
     pct_of_pomdp_expert: Option<f64>,
+    #[serde(default)]
+    pct_of_reference: std::collections::BTreeMap<String, f64>,
     env_steps: Spread,
     wall_s: Spread,
     eval_episodes: u64,
@@ -122,22 +144,36 @@ fn check_rate(what: &str, v: f64) -> Result<()> {
     Ok(())
 }
 
-/// The rows of a domain (Finger: those of Fig. 2), asked of the `experiments` binary (built if
-/// needed).
-fn domain_rows(domain: Domain) -> Result<Vec<String>> {
+/// A domain and its rows (Finger: those of Fig. 2), asked of the `experiments` binary (built
+/// if needed).
+fn domain_rows(name: &str) -> Result<(reproduce::Domain, Vec<String>)> {
     let exe = reproduce::build_experiments()?;
-    Ok(reproduce::rows_of(&exe, domain)?.into_iter().map(|r| r.row).collect())
+    let (domain, rows) = reproduce::domain_of(&exe, name)?;
+    Ok((domain, rows.into_iter().map(|r| r.row).collect()))
 }
 
-fn check_json(path: &Path, rows: &[String]) -> Result<Results> {
+fn read_results(path: &Path) -> Result<Results> {
     let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-    let r: Results = serde_json::from_str(&text)
-        .with_context(|| format!("{} does not have the schema", path.display()))?;
+    serde_json::from_str(&text).with_context(|| format!("{} does not have the schema", path.display()))
+}
+
+/// Checks a table against the rows `rows` its domain lists.
+fn check_json(path: &Path, rows: &[String]) -> Result<Results> {
+    let r = read_results(path)?;
     let names: BTreeSet<&str> = r.agents.iter().map(|a| a.agent.as_str()).collect();
     for agent in rows {
         ensure!(names.contains(agent.as_str()), "{}: no row for {agent}", path.display());
     }
     ensure!(r.incomplete.is_empty(), "{}: incomplete runs {:?}", path.display(), r.incomplete);
+    let discounted = r.measure.as_deref() == Some("discounted_return");
+    for v in &r.references {
+        ensure!(
+            v.level.is_finite() && !v.label.is_empty() && !v.source.is_empty(),
+            "{}: the reference {:?} has no finite level, label and source",
+            path.display(),
+            v.label
+        );
+    }
     for a in &r.agents {
         let n = a.seeds.len();
         ensure!(n > 0, "{}: no seeds", a.agent);
@@ -152,165 +188,73 @@ fn check_json(path: &Path, rows: &[String]) -> Result<Results> {
         for v in &a.final_success.per_seed {
             check_rate(&format!("{} final_success", a.agent), *v)?;
         }
+        match (&a.final_discounted_return, discounted) {
+            (Some(s), true) => check_spread(&a.agent, "final_discounted_return", s, n)?,
+            (None, false) => {}
+            (Some(_), false) => bail!("{}: a discounted return in a table of success rates", a.agent),
+            (None, true) => bail!("{}: no discounted return in a table measured by it", a.agent),
+        }
+        for r in &r.references {
+            let pct = a.pct_of_reference.get(&r.label);
+            ensure!(
+                pct.is_some_and(|p| p.is_finite()) || r.level == 0.0,
+                "{}: no % of the reference {}",
+                a.agent,
+                r.label
+            );
+        }
         ensure!(a.env_steps.mean > 0.0 && a.eval_episodes > 0, "{}: no steps or no evaluation", a.agent);
         ensure!(a.configs.len() == n, "{}: {} configs for {n} seeds", a.agent, a.configs.len());
         ensure!(!a.commits.is_empty() && !a.paper_claim.is_empty(), "{}: no commit or no claim", a.agent);
         if let Some(p) = a.pct_of_pomdp_expert {
-            ensure!(p.is_finite() && p >= 0.0, "{}: % of expert {p}", a.agent);
+            ensure!(p.is_finite() && (discounted || p >= 0.0), "{}: % of expert {p}", a.agent);
         }
     }
     Ok(r)
 }
 
-/// The domain of an output directory: what its `results.json` says (a Finger table has no
-/// `domain` field).
-fn domain_of(dir: &Path) -> Result<Domain> {
-    let path = dir.join("results.json");
-    let v: serde_json::Value = serde_json::from_str(
-        &std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?,
-    )
-    .with_context(|| format!("{} is not JSON", path.display()))?;
-    match v.get("domain").and_then(|d| d.as_str()) {
-        None => Ok(Domain::Finger),
-        Some("rocksample") => Ok(Domain::Rocksample),
-        Some(other) => bail!("{}: unknown domain {other:?}", path.display()),
-    }
+/// The domain an output directory's `results.json` names.
+fn domain_in(dir: &Path) -> Result<String> {
+    Ok(read_results(&dir.join("results.json"))?.domain)
 }
 
-/// Checks one output directory (of either domain); returns what it found, for the log.
+/// Checks one output directory (of any domain); returns what it found, for the log.
 pub fn check_results_dir(dir: &Path) -> Result<String> {
-    match domain_of(dir)? {
-        Domain::Finger => check_finger_dir(dir),
-        Domain::Rocksample => check_rocksample_dir(dir, &domain_rows(Domain::Rocksample)?),
-    }
-}
-
-fn check_finger_dir(dir: &Path) -> Result<String> {
-    let (w2, h2) = check_png(&dir.join("fig2.png"))?;
-    let (w4, h4) = check_png(&dir.join("fig4.png"))?;
-    check_svg(&dir.join("fig2.svg"), &["success rate", "pomdp-expert", "dagger-pomdp"])?;
-    check_svg(&dir.join("fig4.svg"), &["right bump", "left bump"])?;
-    let rows = domain_rows(Domain::Finger)?;
+    let (domain, rows) = domain_rows(&domain_in(dir)?)?;
     let results = check_json(&dir.join("results.json"), &rows)?;
-    serde_json::from_str::<serde_json::Value>(&std::fs::read_to_string(dir.join("fig4.json"))?)
-        .context("fig4.json is not JSON")?;
+    let fig = &domain.figure;
+    let (w, h) = check_png(&dir.join(format!("{fig}.png")))?;
+    let axis = if results.measure.as_deref() == Some("discounted_return") {
+        "discounted return"
+    } else {
+        "success rate"
+    };
+    let mut want: Vec<&str> = vec![axis];
+    want.extend(results.agents.iter().map(|a| a.agent.as_str()));
+    want.extend(results.references.iter().map(|r| r.label.as_str()));
+    check_svg(&dir.join(format!("{fig}.svg")), &want)?;
     let md = std::fs::read_to_string(dir.join("results.md"))?;
     ensure!(md.contains("| agent |"), "results.md has no table");
-    for agent in &rows {
-        ensure!(md.contains(&format!("`{agent}`")), "results.md has no row for {agent}");
-    }
-    Ok(format!(
-        "fig2.png {w2}x{h2}, fig4.png {w4}x{h4}, both SVGs, results.json ({} agents), results.md, fig4.json",
-        results.agents.len()
-    ))
-}
-
-/// The part of a RockSample sweep's `results.json` a reader relies on
-/// (`experiments::rocksample_results::RockResults`).
-#[derive(Deserialize, Debug)]
-struct RockResults {
-    references: RockReferences,
-    agents: Vec<RockRow>,
-    incomplete: Vec<String>,
-}
-
-#[derive(Deserialize, Debug)]
-struct RockReferences {
-    #[allow(dead_code, reason = "checked by its type only")]
-    instance: String,
-    sarsop: Option<f64>,
-    qmdp_bound: f64,
-}
-
-#[derive(Deserialize, Debug)]
-struct RockRow {
-    agent: String,
-    seeds: Vec<u64>,
-    final_discounted_return: Spread,
-    exit_rate: Spread,
-    final_mean_length: Spread,
-    pct_of_sarsop: Option<f64>,
-    pct_of_qmdp_bound: f64,
-    env_steps: Spread,
-    wall_s: Spread,
-    eval_episodes: u64,
-    #[allow(dead_code, reason = "checked by its type only")]
-    eval_greedy: bool,
-    target: String,
-    commits: Vec<String>,
-    configs: serde_json::Map<String, serde_json::Value>,
-}
-
-/// Every discounted return of RockSample lies between an illegal first action (−100) and
-/// eight good rocks sampled and an exit at once (a loose bound).
-const RETURN_BOUND: f64 = 100.0;
-
-fn check_rock_json(path: &Path, rows: &[String]) -> Result<RockResults> {
-    let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-    let r: RockResults = serde_json::from_str(&text)
-        .with_context(|| format!("{} does not have the RockSample schema", path.display()))?;
-    let names: BTreeSet<&str> = r.agents.iter().map(|a| a.agent.as_str()).collect();
-    for row in rows {
-        ensure!(names.contains(row.as_str()), "{}: no row for {row}", path.display());
-    }
-    ensure!(r.incomplete.is_empty(), "{}: incomplete runs {:?}", path.display(), r.incomplete);
-    let q = r.references.qmdp_bound;
-    ensure!(q.is_finite() && q > 0.0 && q <= RETURN_BOUND, "{}: QMDP bound {q}", path.display());
-    if let Some(v) = r.references.sarsop {
-        ensure!(
-            v.is_finite() && v > 0.0 && v <= q,
-            "{}: SARSOP {v} above the QMDP bound {q}",
-            path.display()
-        );
-    }
-    for a in &r.agents {
-        let n = a.seeds.len();
-        ensure!(n > 0, "{}: no seeds", a.agent);
-        for (what, s) in [
-            ("final_discounted_return", &a.final_discounted_return),
-            ("exit_rate", &a.exit_rate),
-            ("final_mean_length", &a.final_mean_length),
-            ("env_steps", &a.env_steps),
-            ("wall_s", &a.wall_s),
-        ] {
-            check_spread(&a.agent, what, s, n)?;
-        }
-        for v in &a.final_discounted_return.per_seed {
-            ensure!(v.abs() <= RETURN_BOUND, "{}: discounted return {v} is impossible", a.agent);
-        }
-        for v in &a.exit_rate.per_seed {
-            check_rate(&format!("{} exit_rate", a.agent), *v)?;
-        }
-        ensure!(a.pct_of_qmdp_bound.is_finite(), "{}: % of the QMDP bound", a.agent);
-        ensure!(
-            a.pct_of_sarsop.is_some() == r.references.sarsop.is_some(),
-            "{}: % of SARSOP without SARSOP's value (or the other way round)",
-            a.agent
-        );
-        ensure!(a.env_steps.mean > 0.0 && a.eval_episodes > 0, "{}: no steps or no evaluation", a.agent);
-        ensure!(a.configs.len() == n, "{}: {} configs for {n} seeds", a.agent, a.configs.len());
-        ensure!(!a.commits.is_empty() && !a.target.is_empty(), "{}: no commit or no target", a.agent);
-    }
-    Ok(r)
-}
-
-/// Checks a RockSample sweep's output directory against the rows `rows`.
-fn check_rocksample_dir(dir: &Path, rows: &[String]) -> Result<String> {
-    let (w, h) = check_png(&dir.join("rocksample.png"))?;
-    let mut want = vec!["discounted return", "QMDP upper bound"];
-    want.extend(rows.iter().map(String::as_str));
-    let results = check_rock_json(&dir.join("results.json"), rows)?;
-    check_svg(&dir.join("rocksample.svg"), &want)?;
-    let md = std::fs::read_to_string(dir.join("results.md"))?;
-    ensure!(md.contains("| agent |") && md.contains("QMDP"), "results.md has no RockSample table");
-    for row in rows {
+    for row in &rows {
         ensure!(md.contains(&format!("`{row}`")), "results.md has no row for {row}");
     }
-    Ok(format!(
-        "rocksample.png {w}x{h}, rocksample.svg, results.json ({} rows, QMDP bound {:.2}), results.md",
+    for r in &results.references {
+        ensure!(md.contains(&format!("% of {}", r.label)), "results.md has no column for {}", r.label);
+    }
+    let mut found = format!(
+        "{fig}.png {w}x{h}, {fig}.svg, results.json ({} rows, {} references), results.md",
         results.agents.len(),
-        results.references.qmdp_bound
-    ))
+        results.references.len()
+    );
+    // Fig. 4 is drawn where the domain has the Finger POMDP expert's row.
+    if rows.iter().any(|r| r == "pomdp-expert") {
+        let (w4, h4) = check_png(&dir.join("fig4.png"))?;
+        check_svg(&dir.join("fig4.svg"), &["right bump", "left bump"])?;
+        serde_json::from_str::<serde_json::Value>(&std::fs::read_to_string(dir.join("fig4.json"))?)
+            .context("fig4.json is not JSON")?;
+        found.push_str(&format!(", fig4.png {w4}x{h4}, fig4.svg, fig4.json"));
+    }
+    Ok(found)
 }
 
 pub fn check_results(args: &CheckResultsArgs) -> Result<()> {
@@ -455,7 +399,7 @@ pub fn check_shards(args: &CheckShardsArgs) -> Result<()> {
     reproduce::merge(&MergeArgs {
         dirs: vec![work.join("shard1"), work.join("shard2")],
         out: merged.clone(),
-        domain: Domain::Finger,
+        domain: "finger".to_string(),
     })?;
     check_results_dir(&merged)?;
     let n = compare_outputs(&whole, &merged)?;
@@ -493,10 +437,10 @@ mod tests {
         let _ = std::fs::remove_dir_all(&out);
         let configs = root().join("xtask").join("configs").join("tiny-rocksample");
         let mut args = ReproduceArgs::for_check(out.clone(), configs, 2);
-        args.domain = Domain::Rocksample;
+        args.domain = "rocksample".to_string();
         reproduce::run(&args).unwrap();
         let found = check_results_dir(&out).unwrap();
-        assert!(found.contains("rocksample.png") && found.contains("6 rows"), "{found}");
+        assert!(found.contains("rocksample.png") && found.contains("6 rows, 2 references"), "{found}");
         // Finger's files are not written, and the curves carry the return beside the fixed
         // columns.
         assert!(!out.join("fig2.png").exists() && !out.join("fig4.png").exists());
@@ -508,11 +452,53 @@ mod tests {
             "{header}"
         );
         // A Finger table is not taken for a RockSample one, nor the other way round.
-        assert_eq!(domain_of(&out).unwrap(), Domain::Rocksample);
+        assert_eq!(domain_in(&out).unwrap(), "rocksample");
         let rows = ["rocksample-pomdp-expert".to_string(), "dagger-pomdp".to_string()];
-        let err = check_rock_json(&out.join("results.json"), &rows).unwrap_err();
+        let err = check_json(&out.join("results.json"), &rows).unwrap_err();
         assert!(format!("{err:#}").contains("no row for dagger-pomdp"), "{err:#}");
-        assert!(check_json(&out.join("results.json"), &[]).is_err());
+        // A table measured by the return whose rows lack it is refused.
+        let path = out.join("results.json");
+        let mut v: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+        v["agents"][0].as_object_mut().unwrap().remove("final_discounted_return");
+        let bad = out.join("bad.json");
+        std::fs::write(&bad, v.to_string()).unwrap();
+        let err = check_json(&bad, &[]).unwrap_err();
+        assert!(format!("{err:#}").contains("no discounted return"), "{err:#}");
+        std::fs::remove_dir_all(&out).unwrap();
+    }
+
+    #[test]
+    fn a_tiny_sweep_of_a_model_file_writes_its_figure_and_table_in_the_files_directory() {
+        // Tiger with budgets of seconds (xtask/configs/tiny-pomdp): every row of the file
+        // domain on one file, each run told the file by `--domain pomdp:FILE`, then the figure
+        // and the table with the references written beside the file.
+        let out = std::env::temp_dir().join(format!("xtask-pomdp-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&out);
+        let configs = root().join("xtask").join("configs").join("tiny-pomdp");
+        let mut args = ReproduceArgs::for_check(out.clone(), configs, 1);
+        args.domain = "pomdp".to_string();
+        let tiger = root().join("crates").join("pomdp-classics").join("models").join("tiger.pomdp");
+        args.files = vec![tiger.clone()];
+        reproduce::run(&args).unwrap();
+        let dir = out.join("tiger");
+        let found = check_results_dir(&dir).unwrap();
+        assert!(found.contains("pomdp.png") && found.contains("6 rows, 2 references"), "{found}");
+        let config: serde_json::Value = serde_json::from_str(
+            &std::fs::read_to_string(dir.join("runs/file-dagger-mdp__seed0/config.json")).unwrap(),
+        )
+        .unwrap();
+        assert_eq!(config["pomdp"]["file"], tiger.display().to_string());
+        let md = std::fs::read_to_string(dir.join("results.md")).unwrap();
+        assert!(md.starts_with("# tiger.pomdp results"), "{md}");
+        // A domain of files needs its files, and a domain of none refuses them.
+        args.files.clear();
+        let err = format!("{:#}", reproduce::run(&args).unwrap_err());
+        assert!(err.contains("--files"), "{err}");
+        args.domain = "rocksample".to_string();
+        args.files = vec![tiger];
+        let err = format!("{:#}", reproduce::run(&args).unwrap_err());
+        assert!(err.contains("--files is for a domain of model files"), "{err}");
         std::fs::remove_dir_all(&out).unwrap();
     }
 

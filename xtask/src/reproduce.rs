@@ -12,9 +12,12 @@
 //!
 //! Domains: `--domain finger` (the default) runs the rows of Fig. 2 and builds Fig. 2, the
 //! results table and Fig. 4; `--domain rocksample` runs the RockSample rows (configs
-//! `crates/experiments/configs/rocksample`, output `results/rocksample`) and builds their own
-//! figure and table (`experiments figures --domain rocksample`). Which rows belong to a domain
-//! is the registry's (`experiments agents --json --domain D`).
+//! `crates/experiments/configs/rocksample`, output `results/rocksample`) and builds the same
+//! figure and table on the discounted return (`experiments figures --domain rocksample`);
+//! `--domain pomdp --files A.pomdp,B.pomdp` makes one such sweep per model file (output
+//! `results/pomdp-file/<file stem>`), each run training with `--domain pomdp:FILE`. A domain,
+//! its config set, its figure and its rows are the registry's (`experiments agents --json
+//! --domain D`), never listed here.
 //!
 //! Sharding: `--shard I/N` keeps the seeds `s` with `s % N == I - 1`, all agents of a seed in
 //! the same shard (a DAgger run needs the expert of its own seed). `merge-results` gathers the
@@ -41,24 +44,33 @@ pub struct Row {
     pub expert: Option<String>,
 }
 
-/// A domain of the registry, as `experiments --domain` names it.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, clap::ValueEnum)]
-pub enum Domain {
-    /// The paper's Finger domain: Fig. 2, the results table and Fig. 4.
-    #[default]
-    Finger,
-    /// RockSample: its own learning-curve figure and table.
-    Rocksample,
+/// A domain as the `experiments` registry lists it (`experiments agents --json --domain D`).
+#[derive(Clone, Debug, PartialEq, Eq, serde::Deserialize)]
+pub struct Domain {
+    /// The name `experiments --domain` takes.
+    pub name: String,
+    /// Its config set (`crates/experiments/configs/<recipes>`), and the default output
+    /// directory's name.
+    pub recipes: String,
+    /// The config set of `--quick`, if it has one.
+    pub quick_recipes: Option<String>,
+    /// Whether each run plays a model file (`--files`; `train --domain <name>:FILE`).
+    pub model_files: bool,
+    /// The stem of its figure's files.
+    pub figure: String,
 }
 
-impl Domain {
-    /// The name `experiments` takes.
-    pub fn name(self) -> &'static str {
-        match self {
-            Domain::Finger => "finger",
-            Domain::Rocksample => "rocksample",
-        }
+/// A domain and its rows, from `experiments agents --json --domain D`.
+pub fn parse_domain(listing: &[u8]) -> Result<(Domain, Vec<Row>)> {
+    #[derive(serde::Deserialize)]
+    struct Listing {
+        domains: Vec<Domain>,
     }
+    let l: Listing =
+        serde_json::from_slice(listing).context("experiments agents --json printed no domains")?;
+    let [domain] = <[Domain; 1]>::try_from(l.domains)
+        .map_err(|d| anyhow::anyhow!("experiments listed {} domains for one name", d.len()))?;
+    Ok((domain, parse_rows(listing)?))
 }
 
 /// The rows of `experiments agents --json`, in run order (an expert before its imitators).
@@ -72,10 +84,11 @@ pub fn parse_rows(listing: &[u8]) -> Result<Vec<Row>> {
     Ok(l.rows)
 }
 
-/// Asks the `experiments` binary `exe` for the rows of a domain (Finger: those of Fig. 2).
-pub fn rows_of(exe: &Path, domain: Domain) -> Result<Vec<Row>> {
+/// Asks the `experiments` binary `exe` for the domain called `name` and its rows (Finger: those
+/// of Fig. 2); an unknown name is its error.
+pub fn domain_of(exe: &Path, name: &str) -> Result<(Domain, Vec<Row>)> {
     let out = Command::new(exe)
-        .args(["agents", "--json", "--domain", domain.name()])
+        .args(["agents", "--json", "--domain", name])
         .output()
         .with_context(|| format!("asking experiments ({}) for its agents", exe.display()))?;
     ensure!(
@@ -83,7 +96,7 @@ pub fn rows_of(exe: &Path, domain: Domain) -> Result<Vec<Row>> {
         "experiments agents failed: {}",
         String::from_utf8_lossy(&out.stderr).trim()
     );
-    parse_rows(&out.stdout)
+    parse_domain(&out.stdout)
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -128,14 +141,18 @@ pub struct ReproduceArgs {
     /// Do not build the figures at the end (a shard that will be merged).
     #[arg(long)]
     pub(crate) no_figures: bool,
-    /// The directory of `<agent>.json` configs (default: crates/experiments/configs/full, or
-    /// .../quick with --quick; .../rocksample with --domain rocksample).
+    /// The directory of `<agent>.json` configs (default: the domain's config set,
+    /// crates/experiments/configs/full for Finger, or .../quick with --quick).
     #[arg(long)]
     pub(crate) configs: Option<PathBuf>,
-    /// The domain whose rows to run: `finger` (Fig. 2) or `rocksample` (its own figure and
-    /// table; output default results/rocksample).
-    #[arg(long, value_enum, default_value = "finger")]
-    pub(crate) domain: Domain,
+    /// The domain whose rows to run: `finger` (Fig. 2), `rocksample` or `pomdp` (with
+    /// `--files`), each with its own figure and table (output default results/<config set>).
+    #[arg(long, default_value = "finger")]
+    pub(crate) domain: String,
+    /// The model files of a domain of files (`--domain pomdp`), comma-separated: one sweep,
+    /// figure and table per file, in `<out>/<file stem>`.
+    #[arg(long, value_delimiter = ',')]
+    pub(crate) files: Vec<PathBuf>,
 }
 
 #[derive(clap::Args, Debug)]
@@ -147,8 +164,8 @@ pub struct MergeArgs {
     #[arg(long)]
     pub(crate) out: PathBuf,
     /// The domain of the shards' runs.
-    #[arg(long, value_enum, default_value = "finger")]
-    pub(crate) domain: Domain,
+    #[arg(long, default_value = "finger")]
+    pub(crate) domain: String,
 }
 
 impl ReproduceArgs {
@@ -164,7 +181,8 @@ impl ReproduceArgs {
             agents: Vec::new(),
             no_figures: false,
             configs: Some(configs),
-            domain: Domain::Finger,
+            domain: "finger".to_string(),
+            files: Vec::new(),
         }
     }
 }
@@ -187,6 +205,8 @@ struct RunSpec {
     dir: PathBuf,
     needs: Option<PathBuf>,
     threads: usize,
+    /// The `--domain` of its `train` command, when it plays a model file (`pomdp:FILE`).
+    model: Option<String>,
 }
 
 /// Builds the release `experiments` binary and returns its path; with `FINGER_EXPERIMENTS_BIN`
@@ -248,13 +268,14 @@ fn parse_target_directory(metadata: &[u8]) -> Result<PathBuf> {
 }
 
 fn threads_of(exe: &Path, spec: &RunSpec) -> Result<usize> {
-    let out = Command::new(exe)
-        .args(["train", "--agent", &spec.agent, "--print-threads", "--config"])
-        .arg(&spec.config)
-        .output()
-        .with_context(|| {
-            format!("asking experiments ({}) how many threads {} uses", exe.display(), spec.agent)
-        })?;
+    let mut cmd = Command::new(exe);
+    cmd.args(["train", "--agent", &spec.agent, "--print-threads", "--config"]).arg(&spec.config);
+    if let Some(m) = &spec.model {
+        cmd.args(["--domain", m]);
+    }
+    let out = cmd.output().with_context(|| {
+        format!("asking experiments ({}) how many threads {} uses", exe.display(), spec.agent)
+    })?;
     ensure!(
         out.status.success(),
         "experiments refused the config {}: {}",
@@ -264,21 +285,17 @@ fn threads_of(exe: &Path, spec: &RunSpec) -> Result<usize> {
     String::from_utf8_lossy(&out.stdout).trim().parse().context("parsing the thread count")
 }
 
-fn plan(args: &ReproduceArgs, out: &Path, exe: &Path) -> Result<Vec<RunSpec>> {
-    let mode = match (args.domain, args.quick) {
-        (Domain::Finger, false) => "full",
-        (Domain::Finger, true) => "quick",
-        (Domain::Rocksample, false) => "rocksample",
-        (Domain::Rocksample, true) => {
-            ensure!(
-                args.configs.is_some(),
-                "there are no quick RockSample configs: pass --configs DIR (xtask/configs/tiny-rocksample is the tiny set)"
-            );
-            "rocksample"
-        }
-    };
+/// The run list of one sweep of `domain` (its rows `rows`) into `out`; `model` is the model
+/// file every run plays, for a domain of files.
+fn plan(
+    args: &ReproduceArgs,
+    out: &Path,
+    exe: &Path,
+    (domain, rows): (&Domain, &[Row]),
+    model: Option<&Path>,
+) -> Result<Vec<RunSpec>> {
+    let mode = config_set(args, domain)?;
     let n_seeds = args.seeds.unwrap_or(if args.quick { 2 } else { 3 });
-    let rows = rows_of(exe, args.domain)?;
     let names: Vec<&str> = rows.iter().map(|r| r.row.as_str()).collect();
     let mut wanted: Vec<&str> = if args.agents.is_empty() {
         names.clone()
@@ -289,7 +306,7 @@ fn plan(args: &ReproduceArgs, out: &Path, exe: &Path) -> Result<Vec<RunSpec>> {
         names.iter().copied().filter(|n| args.agents.iter().any(|a| a == n)).collect()
     };
     // An imitation agent needs its expert: add it when not asked for.
-    for r in &rows {
+    for r in rows {
         if let Some(n) = r.expert.as_deref()
             && wanted.contains(&r.row.as_str())
             && !wanted.contains(&n)
@@ -308,7 +325,7 @@ fn plan(args: &ReproduceArgs, out: &Path, exe: &Path) -> Result<Vec<RunSpec>> {
         {
             continue;
         }
-        for r in &rows {
+        for r in rows {
             let row = r.row.as_str();
             if !wanted.contains(&row) {
                 continue;
@@ -323,12 +340,29 @@ fn plan(args: &ReproduceArgs, out: &Path, exe: &Path) -> Result<Vec<RunSpec>> {
                 dir: out.join("runs").join(format!("{row}__seed{seed}")),
                 needs: r.expert.as_ref().map(|n| out.join("runs").join(format!("{n}__seed{seed}"))),
                 threads: 1,
+                model: model.map(|m| format!("{}:{}", domain.name, m.display())),
             };
             spec.threads = threads_of(exe, &spec)?;
             specs.push(spec);
         }
     }
-    Ok(experts_first(specs, &rows))
+    Ok(experts_first(specs, rows))
+}
+
+/// The config set a sweep of `domain` reads by default: the domain's, or its quick one.
+fn config_set(args: &ReproduceArgs, domain: &Domain) -> Result<String> {
+    if !args.quick {
+        return Ok(domain.recipes.clone());
+    }
+    match (&domain.quick_recipes, &args.configs) {
+        (Some(q), _) => Ok(q.clone()),
+        (None, Some(_)) => Ok(domain.recipes.clone()),
+        (None, None) => bail!(
+            "there are no quick {} configs: pass --configs DIR (xtask/configs/tiny-{} is the tiny set)",
+            domain.name,
+            domain.name
+        ),
+    }
 }
 
 /// The runs in the order `execute` starts them: every expert's runs first, row by row, so that
@@ -382,6 +416,9 @@ fn spawn(exe: &Path, spec: &RunSpec) -> Result<Child> {
         .env("FINGER_NO_PROGRESS", "1");
     if let Some(n) = &spec.needs {
         cmd.arg("--expert").arg(n);
+    }
+    if let Some(m) = &spec.model {
+        cmd.args(["--domain", m]);
     }
     cmd.spawn().with_context(|| format!("starting {}", spec.dir.display()))
 }
@@ -505,10 +542,10 @@ fn execute(exe: &Path, specs: &[RunSpec], jobs: usize) -> Result<()> {
     Ok(())
 }
 
-fn build_figures(exe: &Path, out: &Path, preamble: &str, domain: Domain) -> Result<()> {
+fn build_figures(exe: &Path, out: &Path, preamble: &str, domain: &Domain) -> Result<()> {
     let status = Command::new(exe)
         .arg("figures")
-        .args(["--domain", domain.name()])
+        .args(["--domain", &domain.name])
         .arg("--runs")
         .arg(out.join("runs"))
         .arg("--out")
@@ -540,41 +577,81 @@ fn build_fig4(exe: &Path, out: &Path) -> Result<()> {
     Ok(())
 }
 
-/// The figures of a domain's sweep: Finger's Fig. 2, table and Fig. 4, or RockSample's figure
-/// and table.
-fn build_domain_figures(exe: &Path, out: &Path, preamble: &str, domain: Domain) -> Result<()> {
+/// The figures of a domain's sweep: its figure and table, and Fig. 4 where the sweep has the
+/// Finger POMDP expert's runs (the belief it draws is Finger's).
+fn build_domain_figures(
+    exe: &Path,
+    out: &Path,
+    preamble: &str,
+    (domain, rows): (&Domain, &[Row]),
+) -> Result<()> {
     build_figures(exe, out, preamble, domain)?;
-    match domain {
-        Domain::Finger => build_fig4(exe, out),
-        Domain::Rocksample => Ok(()),
-    }
+    if rows.iter().any(|r| r.row == FIG4_EXPERT) { build_fig4(exe, out) } else { Ok(()) }
 }
+
+/// The row whose seed-0 run Fig. 4 draws.
+const FIG4_EXPERT: &str = "pomdp-expert";
 
 pub fn run(args: &ReproduceArgs) -> Result<()> {
     let started = Instant::now();
-    let default_out = match (args.domain, args.quick) {
-        (Domain::Finger, false) => "full",
-        (Domain::Finger, true) => "quick",
-        (Domain::Rocksample, _) => "rocksample",
-    };
-    let out = args.out.clone().unwrap_or_else(|| root().join("results").join(default_out));
-    std::fs::create_dir_all(out.join("runs"))?;
     let exe = build_experiments()?;
     let commit = built_from(&exe)?;
-    let specs = plan(args, &out, &exe)?;
-    let jobs = args.jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(2, |n| n.get()));
-    println!("{} runs, {jobs} threads, into {}; experiments built from {commit}", specs.len(), out.display());
-    execute(&exe, &specs, jobs)?;
-    if !args.no_figures {
-        let preamble = format!(
-            "Built by `cargo xtask reproduce-figures{}{}` ({} seeds, {jobs} threads) with an `experiments` binary built from commit `{commit}`; this invocation took {:.0} s of wall time (runs already complete were reused).",
-            if args.domain == Domain::Rocksample { " --domain rocksample" } else { "" },
-            if args.quick { " --quick" } else { "" },
-            args.seeds.unwrap_or(if args.quick { 2 } else { 3 }),
-            started.elapsed().as_secs_f64()
+    let (domain, rows) = domain_of(&exe, &args.domain)?;
+    let default_out = root().join("results").join(if args.quick {
+        config_set(args, &domain)?
+    } else {
+        domain.recipes.clone()
+    });
+    let out = args.out.clone().unwrap_or(default_out);
+    // One sweep per model file for a domain of files, one sweep otherwise.
+    let sweeps: Vec<(PathBuf, Option<PathBuf>)> = if domain.model_files {
+        ensure!(
+            !args.files.is_empty(),
+            "--domain {} makes one sweep per model file: pass --files A.pomdp,B.pomdp",
+            domain.name
         );
-        build_domain_figures(&exe, &out, &preamble, args.domain)?;
-        println!("figures and tables in {}", out.display());
+        let mut sweeps = Vec::new();
+        for f in &args.files {
+            let file = std::path::absolute(f).with_context(|| format!("--files {}", f.display()))?;
+            ensure!(file.is_file(), "--files: {} is not a file", f.display());
+            let stem = file.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+            ensure!(
+                !sweeps.iter().any(|(o, _): &(PathBuf, Option<PathBuf>)| o.ends_with(&stem)),
+                "--files names two files called {stem}: their sweeps would share {}",
+                out.join(&stem).display()
+            );
+            sweeps.push((out.join(stem), Some(file)));
+        }
+        sweeps
+    } else {
+        ensure!(args.files.is_empty(), "--files is for a domain of model files; {} has none", domain.name);
+        vec![(out.clone(), None)]
+    };
+    let jobs = args.jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(2, |n| n.get()));
+    for (out, model) in &sweeps {
+        std::fs::create_dir_all(out.join("runs"))?;
+        let specs = plan(args, out, &exe, (&domain, &rows), model.as_deref())?;
+        let what = model.as_ref().map_or(String::new(), |m| format!(" of {}", m.display()));
+        println!(
+            "{} runs{what}, {jobs} threads, into {}; experiments built from {commit}",
+            specs.len(),
+            out.display()
+        );
+        execute(&exe, &specs, jobs)?;
+    }
+    if !args.no_figures {
+        for (out, model) in &sweeps {
+            let preamble = format!(
+                "Built by `cargo xtask reproduce-figures{}{}{}` ({} seeds, {jobs} threads) with an `experiments` binary built from commit `{commit}`; this invocation took {:.0} s of wall time (runs already complete were reused).",
+                if args.domain == "finger" { String::new() } else { format!(" --domain {}", args.domain) },
+                model.as_ref().map_or(String::new(), |m| format!(" --files {}", m.display())),
+                if args.quick { " --quick" } else { "" },
+                args.seeds.unwrap_or(if args.quick { 2 } else { 3 }),
+                started.elapsed().as_secs_f64()
+            );
+            build_domain_figures(&exe, out, &preamble, (&domain, &rows))?;
+            println!("figures and tables in {}", out.display());
+        }
     }
     Ok(())
 }
@@ -693,12 +770,13 @@ pub fn merge(args: &MergeArgs) -> Result<()> {
     let n_copied = gather(&args.dirs, &args.out)?;
     println!("copied {n_copied} runs into {}", args.out.join("runs").display());
     let exe = build_experiments()?;
+    let (domain, rows) = domain_of(&exe, &args.domain)?;
     let sources: Vec<String> = args.dirs.iter().map(|d| format!("`{}`", d.display())).collect();
     build_domain_figures(
         &exe,
         &args.out,
         &format!("Merged by `cargo xtask merge-results` from {}.", sources.join(", ")),
-        args.domain,
+        (&domain, &rows),
     )
 }
 
@@ -738,6 +816,7 @@ mod tests {
             dir: PathBuf::from(format!("runs/{row}__seed{seed}")),
             needs: None,
             threads: 1,
+            model: None,
         };
         let specs = (0..2).flat_map(|s| rows.iter().map(move |r| (r.row.clone(), s)));
         let order: Vec<String> = experts_first(specs.map(|(r, s)| spec(&r, s)).collect(), &rows)

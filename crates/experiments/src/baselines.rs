@@ -24,8 +24,9 @@ use belief::BeliefEnv;
 use finger_sim::{FingerEnv, N_ACTIONS, OBS_DIM};
 use serde::{Deserialize, Serialize};
 
-use crate::contract::{AgentConfig, Domain, Entry, ExpertRun, PolicySpec, Row, RunConfig};
+use crate::contract::{AgentConfig, Entry, ExpertRun, PolicySpec, Row, RunConfig};
 use crate::features::{BeliefFeatures, BeliefInput, BeliefScale, ObsEncoding};
+use crate::finger::FINGER;
 
 /// The config of `drqn`. The defaults are the recipe of `configs/full/drqn.json`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -109,7 +110,7 @@ fn build_drqn(c: &DrqnAgentConfig, seed: u64, _expert: Option<ExpertRun<'_>>) ->
 pub static DRQN: Entry<DrqnAgentConfig> = Entry {
     name: "drqn",
     about: "DRQN on observation-action histories (double-Q, target network, episode replay)",
-    domain: Domain::Finger,
+    domain: &FINGER,
     expert: None,
     defaults: DrqnAgentConfig::default,
     build: build_drqn,
@@ -274,7 +275,7 @@ fn asym_policy(c: &AsymA2cConfig) -> PolicySpec {
 pub static ASYM_BELIEF: Entry<AsymBeliefConfig> = Entry {
     name: "asym-a2c-belief",
     about: "asymmetric A2C: LSTM actor on histories, MLP critic on the exact belief",
-    domain: Domain::Finger,
+    domain: &FINGER,
     expert: None,
     defaults: AsymBeliefConfig::default,
     build: build_belief,
@@ -290,7 +291,7 @@ pub static ASYM_BELIEF: Entry<AsymBeliefConfig> = Entry {
 pub static ASYM_STATE: Entry<AsymStateConfig> = Entry {
     name: "asym-a2c-state",
     about: "asymmetric A2C: LSTM actor on histories, MLP critic on the true state",
-    domain: Domain::Finger,
+    domain: &FINGER,
     expert: None,
     defaults: AsymStateConfig::default,
     build: build_state,
@@ -306,7 +307,7 @@ pub static ASYM_STATE: Entry<AsymStateConfig> = Entry {
 pub static ASYM_HISTORY_STATE: Entry<AsymHistoryStateConfig> = Entry {
     name: "asym-a2c-history-state",
     about: "asymmetric A2C: LSTM actor on histories, LSTM critic on the history and the true state (Baisero & Amato 2022)",
-    domain: Domain::Finger,
+    domain: &FINGER,
     expert: None,
     defaults: AsymHistoryStateConfig::default,
     build: build_history_state,

@@ -1,7 +1,7 @@
 //! The contract between the command line and its agents: what a run is configured with
 //! ([`RunConfig`], [`AgentConfig`]), what an agent is ([`Agent`], implemented once by
 //! [`Entry`]), what its runs become ([`PolicySpec`], [`PolicyKind`]) and where they are
-//! reported ([`Domain`], [`Row`]).
+//! reported ([`Domain`], [`Measure`], [`Row`]).
 //!
 //! This is the bottom of the agent layers. It names no agent: the agent modules (`experts`,
 //! `dagger`, `baselines`, `rocksample`) define their [`Entry`]s on it, the registry lists
@@ -129,41 +129,89 @@ impl Resolved {
     }
 }
 
-/// The domain an agent plays: each domain's rows make their own figure and results table
-/// (Fig. 2 and `results.md` for Finger; `cargo xtask reproduce-figures --domain rocksample`).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize, clap::ValueEnum)]
-#[serde(rename_all = "lowercase")]
-pub enum Domain {
-    /// The paper's Finger domain (`finger-sim`).
-    Finger,
-    /// RockSample(n, k) (`rock-sample`).
-    #[value(name = "rocksample")]
-    RockSample,
-    /// Any discrete POMDP from a Cassandra `.pomdp` file (`pomdp-env`), which each run's
-    /// config names.
-    #[value(name = "pomdp")]
-    #[serde(rename = "pomdp")]
-    PomdpFile,
+/// What a domain's runs are measured by: the quantity of its table, its figure and its
+/// curves.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Measure {
+    /// The fraction of evaluation episodes that succeed (Finger: the right bump pushed right;
+    /// `agents`' evaluation counts an episode that terminates with a positive return).
+    SuccessRate,
+    /// The mean discounted return `Σ γ^t r_t` in the problem's own rewards, which the POMDP
+    /// solvers report ([`DISCOUNTED_RETURN`] on the curve and in the manifest).
+    DiscountedReturn,
 }
 
-impl Domain {
-    /// Every domain.
-    pub const ALL: [Domain; 3] = [Domain::Finger, Domain::RockSample, Domain::PomdpFile];
+/// A value a domain's runs are compared with: a solver's value on the same problem, a bound.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ReferenceValue {
+    /// Its name in the figure's legend and the table's columns (`SARSOP`, `QMDP bound`).
+    pub label: String,
+    /// The value, in the domain's measure.
+    pub level: f64,
+    /// How it was obtained.
+    pub source: String,
+}
 
-    /// Whether the evaluations of the domain's runs record the mean discounted return that
-    /// `agents`' evaluation reports (`eval/discounted_return`): the problem's own, also where
-    /// the training rewards are shaped (RockSample's experts).
-    pub fn records_discounted_return(self) -> bool {
-        self != Domain::Finger
+/// One domain: the problem a set of agents plays, how their runs are measured and what they
+/// are compared with. Its environment, privileged state and belief features are its agents'
+/// (each agent module builds them for its own config type); everything the command line does
+/// with a domain's runs (training, evaluation, the table, the figure) is written once against
+/// this trait.
+///
+/// A domain is its own identity: two are the same when they have the same name (unique; the
+/// registry's tests check), so code compares domains with `==`, never names.
+pub trait Domain: Sync {
+    /// The `--domain` name.
+    fn name(&self) -> &'static str;
+    /// One line about it.
+    fn about(&self) -> &'static str;
+    /// What its runs are measured by.
+    fn measure(&self) -> Measure;
+    /// The config set of its validated recipes (`crates/experiments/configs/<set>`).
+    fn recipes(&self) -> &'static str;
+    /// The config set of its small first look (`cargo xtask reproduce-figures --quick`), if it
+    /// has one.
+    fn quick_recipes(&self) -> Option<&'static str> {
+        None
     }
+    /// Whether each run plays a model file that the command line names
+    /// (`--domain <name>:FILE`), so that one sweep is made per file.
+    fn model_files(&self) -> bool {
+        false
+    }
+    /// The stem of its figure's files (`fig2` for Finger: `fig2.png`, `fig2.svg`).
+    fn figure(&self) -> &'static str;
+    /// The problem a run with this resolved config played, as the figure and the table name
+    /// it (`Finger`, `RockSample(7,8)`, `hallway2.pomdp`); one table holds one problem.
+    fn problem(&self, config: &serde_json::Value) -> Result<String>;
+    /// The values runs of this problem are compared with (a run's resolved config names it).
+    fn references(&self, config: &serde_json::Value) -> Result<Vec<ReferenceValue>>;
+    /// Whether the figure draws the experts' final levels as reference lines (Fig. 2's dashed
+    /// lines) rather than the domain's references alone.
+    fn experts_as_references(&self) -> bool {
+        false
+    }
+}
 
-    /// The name `--domain` and the listing use.
-    pub fn name(self) -> &'static str {
-        match self {
-            Domain::Finger => "finger",
-            Domain::RockSample => "rocksample",
-            Domain::PomdpFile => "pomdp",
-        }
+impl PartialEq for dyn Domain + '_ {
+    fn eq(&self, other: &Self) -> bool {
+        self.name() == other.name()
+    }
+}
+
+impl Eq for dyn Domain + '_ {}
+
+impl std::fmt::Debug for dyn Domain + '_ {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl Serialize for dyn Domain + '_ {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> std::result::Result<S::Ok, S::Error> {
+        s.serialize_str(self.name())
     }
 }
 
@@ -180,7 +228,7 @@ pub trait Agent: Sync {
     /// The agent whose run this one imitates (`--expert DIR` required), if any.
     fn expert(&self) -> Option<&'static dyn Agent>;
     /// The domain it plays.
-    fn domain(&self) -> Domain;
+    fn domain(&self) -> &'static dyn Domain;
     /// Whether the agent imitates an expert run (`--expert DIR` required).
     fn needs_expert(&self) -> bool {
         self.expert().is_some()
@@ -394,7 +442,7 @@ pub struct Entry<C: 'static> {
     /// One line about it.
     pub about: &'static str,
     /// The domain it plays.
-    pub domain: Domain,
+    pub domain: &'static dyn Domain,
     /// The agent whose run it imitates (`--expert`), if any: the only place that says whether
     /// it needs `--expert`.
     pub expert: Option<&'static dyn Agent>,
@@ -427,7 +475,7 @@ impl<C: AgentConfig> Agent for Entry<C> {
     fn expert(&self) -> Option<&'static dyn Agent> {
         self.expert
     }
-    fn domain(&self) -> Domain {
+    fn domain(&self) -> &'static dyn Domain {
         self.domain
     }
     fn rows(&self) -> &'static [Row] {

@@ -27,8 +27,9 @@ use belief::BeliefEnv;
 use finger_sim::{FingerObs, N_ACTIONS, OBS_DIM};
 use serde::{Deserialize, Serialize};
 
-use crate::contract::{AgentConfig, Domain, Entry, ExpertRun, PolicySpec, Row, RunConfig};
+use crate::contract::{AgentConfig, Entry, ExpertRun, PolicySpec, Row, RunConfig};
 use crate::experts::{self, LoadedExpert};
+use crate::finger::FINGER;
 
 /// The config of `dagger-pomdp` and `dagger-mdp`. The defaults are the recipe of
 /// `configs/full/dagger-mdp.json`; `dagger-pomdp`'s differs only in its budget
@@ -179,7 +180,7 @@ fn policy(c: &DaggerRunConfig) -> PolicySpec {
 pub static DAGGER_POMDP: Entry<DaggerRunConfig> = Entry {
     name: "dagger-pomdp",
     about: "DAgger: LSTM on 16-step histories imitating the belief expert (--expert a pomdp-expert run)",
-    domain: Domain::Finger,
+    domain: &FINGER,
     expert: Some(&experts::POMDP_EXPERT),
     defaults: DaggerRunConfig::pomdp,
     build,
@@ -202,7 +203,7 @@ pub static DAGGER_POMDP: Entry<DaggerRunConfig> = Entry {
 pub static BC_POMDP: Entry<BcRunConfig> = Entry {
     name: "bc-pomdp",
     about: "behaviour cloning: LSTM on 16-step histories fitted to the belief expert's own rollouts, no DAgger (--expert a pomdp-expert run)",
-    domain: Domain::Finger,
+    domain: &FINGER,
     expert: Some(&experts::POMDP_EXPERT),
     defaults: BcRunConfig::default,
     build: |c, seed, run| build(&c.0, seed, run),
@@ -218,7 +219,7 @@ pub static BC_POMDP: Entry<BcRunConfig> = Entry {
 pub static DAGGER_MDP: Entry<DaggerRunConfig> = Entry {
     name: "dagger-mdp",
     about: "DAgger: LSTM on 16-step histories imitating the full-state expert (--expert an mdp-expert run)",
-    domain: Domain::Finger,
+    domain: &FINGER,
     expert: Some(&experts::MDP_EXPERT),
     defaults: DaggerRunConfig::default,
     build,

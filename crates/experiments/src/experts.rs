@@ -32,8 +32,9 @@ use rand_pcg::Pcg64;
 use rl_core::Privileged;
 use serde::{Deserialize, Serialize};
 
-use crate::contract::{Agent, AgentConfig, Domain, Entry, ExpertRun, PolicySpec, Row, RunConfig};
+use crate::contract::{Agent, AgentConfig, Entry, ExpertRun, PolicySpec, Row, RunConfig};
 use crate::features::{BeliefFeatures, BeliefInput, BeliefScale, ExpertInput, ObsEncoding};
+use crate::finger::FINGER;
 use crate::run::{RunDir, read_checkpoint};
 
 /// The config of `pomdp-expert`. The defaults are the validated recipe
@@ -176,7 +177,7 @@ fn expert_policy(input: ExpertInput, a3c: &A3cConfig) -> PolicySpec {
 pub static POMDP_EXPERT: Entry<PomdpExpertConfig> = Entry {
     name: "pomdp-expert",
     about: "A3C actor-critic on the exact belief (the paper's POMDP expert)",
-    domain: Domain::Finger,
+    domain: &FINGER,
     expert: None,
     defaults: PomdpExpertConfig::default,
     build: build_pomdp,
@@ -192,7 +193,7 @@ pub static POMDP_EXPERT: Entry<PomdpExpertConfig> = Entry {
 pub static MDP_EXPERT: Entry<MdpExpertConfig> = Entry {
     name: "mdp-expert",
     about: "A3C actor-critic on the full state (the paper's MDP expert)",
-    domain: Domain::Finger,
+    domain: &FINGER,
     expert: None,
     defaults: MdpExpertConfig::default,
     build: build_mdp,

@@ -606,7 +606,7 @@ pub fn fig4(stem: &Path, title: &str, panels: &[BeliefPanel]) -> Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::contract::Domain;
+    use crate::finger::FINGER;
 
     fn tmp(name: &str) -> std::path::PathBuf {
         let d = std::env::temp_dir().join(format!("fig-test-{}-{name}", std::process::id()));
@@ -647,7 +647,7 @@ mod tests {
     #[test]
     fn fig2_draws_every_row_with_its_name_at_its_end() {
         let d = tmp("fig2-rows");
-        let rows: Vec<&str> = registry::legend(Domain::Finger).iter().map(|r| r.name).collect();
+        let rows: Vec<&str> = registry::legend(&FINGER).iter().map(|r| r.name).collect();
         let agents: Vec<AgentCurves> = rows
             .iter()
             .enumerate()
@@ -703,10 +703,10 @@ mod tests {
     fn every_row_of_fig2_is_told_apart_without_the_legend() {
         // A regression test: the history-state critic's light blue passed for the POMDP expert's blue,
         // and dagger-mdp-full-history's brown for the MDP expert's orange.
-        for domain in Domain::ALL {
+        for &domain in registry::DOMAINS {
             rows_told_apart(&registry::legend(domain).iter().map(|r| r.name).collect::<Vec<_>>());
         }
-        assert_eq!(registry::legend(Domain::Finger).len(), registry::rows_of(Domain::Finger).count());
+        assert_eq!(registry::legend(&FINGER).len(), registry::rows_of(&FINGER).count());
     }
 
     fn rows_told_apart(rows: &[&str]) {

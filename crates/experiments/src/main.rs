@@ -23,8 +23,8 @@ struct Cli {
 enum Command {
     /// Run one episode of a scripted touch-and-push policy and print every step.
     Demo(demo::DemoArgs),
-    /// Build Fig. 2 and the results table from a directory of runs (`--domain rocksample`:
-    /// RockSample's figure and table).
+    /// Build a domain's figure and results table from a directory of runs (Finger: Fig. 2;
+    /// `--domain rocksample`, `--domain pomdp`: the same on the discounted return).
     Figures(FiguresArgs),
     /// Train an agent (see `--agent`), or resume a run with `--resume DIR`.
     Train(experiments::train::TrainArgs),
@@ -57,9 +57,9 @@ struct AgentsArgs {
     /// Print the registry as one JSON object (agents, and rows in run order).
     #[arg(long)]
     json: bool,
-    /// Only the agents and rows of this domain.
-    #[arg(long, value_enum)]
-    domain: Option<experiments::contract::Domain>,
+    /// Only the domain, agents and rows of this domain (`finger`, `rocksample`, `pomdp`).
+    #[arg(long)]
+    domain: Option<String>,
 }
 
 #[derive(clap::Args, Debug)]
@@ -73,9 +73,10 @@ struct FiguresArgs {
     /// A paragraph for the top of results.md (how the runs were made).
     #[arg(long, default_value = "")]
     preamble: String,
-    /// The domain whose rows to draw: `finger` (Fig. 2) or `rocksample` (rocksample.{png,svg}).
-    #[arg(long, value_enum, default_value = "finger")]
-    domain: experiments::contract::Domain,
+    /// The domain whose rows to draw: `finger` (Fig. 2), `rocksample` (rocksample.{png,svg}) or
+    /// `pomdp` (the runs of one `.pomdp` file: pomdp.{png,svg}).
+    #[arg(long, default_value = "finger")]
+    domain: String,
 }
 
 fn main() -> Result<()> {
@@ -95,12 +96,12 @@ fn main() -> Result<()> {
         Command::Robot(args) => experiments::robot::run(&args),
         Command::Demo(args) => demo::run(&args),
         Command::Agents(args) => {
+            let domain = args.domain.as_deref().map(experiments::registry::find_domain).transpose()?;
             if args.json {
-                println!("{}", experiments::registry::listing(args.domain));
+                println!("{}", experiments::registry::listing(domain));
             } else {
-                for a in experiments::registry::AGENTS
-                    .iter()
-                    .filter(|a| args.domain.is_none_or(|d| a.domain() == d))
+                for a in
+                    experiments::registry::AGENTS.iter().filter(|a| domain.is_none_or(|d| a.domain() == d))
                 {
                     let rows: Vec<&str> = a.rows().iter().map(|r| r.name).collect();
                     let expert = a.expert().map_or(String::new(), |e| format!(" [imitates {}]", e.name()));
@@ -130,19 +131,9 @@ fn main() -> Result<()> {
             Ok(())
         }
         Command::Figures(args) => {
-            let n = match args.domain {
-                experiments::contract::Domain::Finger => {
-                    experiments::results::write_all(&args.runs, &args.out, &args.preamble)?.agents.len()
-                }
-                experiments::contract::Domain::RockSample => {
-                    experiments::rocksample_results::write_all(&args.runs, &args.out, &args.preamble)?
-                        .agents
-                        .len()
-                }
-                experiments::contract::Domain::PomdpFile => anyhow::bail!(
-                    "no figure for a .pomdp file yet: each run's curve.csv and manifest.json hold its eval/discounted_return"
-                ),
-            };
+            let domain = experiments::registry::find_domain(&args.domain)?;
+            let n =
+                experiments::results::write_all(&args.runs, &args.out, &args.preamble, domain)?.agents.len();
             println!("{n} agents in {}", args.out.display());
             Ok(())
         }

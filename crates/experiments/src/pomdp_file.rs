@@ -34,7 +34,9 @@ use pomdp_env::{PomdpEnv, PomdpModel, PomdpObs};
 use rl_core::Privileged;
 use serde::{Deserialize, Serialize};
 
-use crate::contract::{Agent, AgentConfig, Domain, Entry, ExpertRun, PolicySpec, Row, RunConfig};
+use crate::contract::{
+    Agent, AgentConfig, Domain, Entry, ExpertRun, Measure, PolicySpec, ReferenceValue, Row, RunConfig,
+};
 use crate::run::{self, RunDir, read_checkpoint};
 
 /// The largest model file read (1 GiB): far above the largest the reader accepts in content
@@ -340,7 +342,7 @@ const POMDP_FILE: PolicySpec = PolicySpec::OtherDomain {
 pub static POMDP_EXPERT: Entry<FileExpertConfig> = Entry {
     name: "file-pomdp-expert",
     about: "a .pomdp file (--domain pomdp:FILE): A3C actor-critic on the exact belief (the POMDP expert)",
-    domain: Domain::PomdpFile,
+    domain: &POMDP_FILES,
     expert: None,
     defaults: FileExpertConfig::default,
     build: |c, seed, _| expert(c, seed, FileFeatures::Belief),
@@ -356,7 +358,7 @@ pub static POMDP_EXPERT: Entry<FileExpertConfig> = Entry {
 pub static MDP_EXPERT: Entry<FileExpertConfig> = Entry {
     name: "file-mdp-expert",
     about: "a .pomdp file (--domain pomdp:FILE): A3C actor-critic on the true state (the MDP expert)",
-    domain: Domain::PomdpFile,
+    domain: &POMDP_FILES,
     expert: None,
     defaults: FileExpertConfig::default,
     build: |c, seed, _| expert(c, seed, FileFeatures::State),
@@ -372,7 +374,7 @@ pub static MDP_EXPERT: Entry<FileExpertConfig> = Entry {
 pub static DAGGER_POMDP: Entry<FileDaggerConfig> = Entry {
     name: "file-dagger-pomdp",
     about: "a .pomdp file (--domain pomdp:FILE): DAgger, LSTM on histories imitating the belief expert (--expert a file-pomdp-expert run)",
-    domain: Domain::PomdpFile,
+    domain: &POMDP_FILES,
     expert: Some(&POMDP_EXPERT),
     defaults: FileDaggerConfig::default,
     build: dagger,
@@ -395,7 +397,7 @@ pub static DAGGER_POMDP: Entry<FileDaggerConfig> = Entry {
 pub static DAGGER_MDP: Entry<FileDaggerConfig> = Entry {
     name: "file-dagger-mdp",
     about: "a .pomdp file (--domain pomdp:FILE): DAgger, LSTM on histories imitating the full-state expert (--expert a file-mdp-expert run)",
-    domain: Domain::PomdpFile,
+    domain: &POMDP_FILES,
     expert: Some(&MDP_EXPERT),
     defaults: FileDaggerConfig::default,
     build: dagger,
@@ -413,6 +415,81 @@ pub static DAGGER_MDP: Entry<FileDaggerConfig> = Entry {
         },
     ],
 };
+
+/// Any discrete POMDP from a Cassandra `.pomdp` file (`pomdp-env`), which each run's config
+/// names: measured by the discounted return, against the values a user writes beside the file
+/// ([`references_path`]).
+#[derive(Debug)]
+pub struct PomdpFiles;
+
+/// The domain of `.pomdp` files, as its agents' entries name it.
+pub static POMDP_FILES: PomdpFiles = PomdpFiles;
+
+/// The largest references file read (1 MiB).
+const MAX_REFERENCES_BYTES: u64 = 1 << 20;
+
+/// Where the values a file's runs are compared with are written: beside the model, with the
+/// extension `.references.json` in place of `.pomdp` (`hallway2.pomdp`:
+/// `hallway2.references.json`). It holds a JSON array of `{"label", "level", "source"}`
+/// ([`ReferenceValue`]); a file without one has no references.
+pub fn references_path(model_file: &Path) -> std::path::PathBuf {
+    model_file.with_extension("references.json")
+}
+
+/// Reads the references written beside `model_file`, if there are any.
+pub fn read_references(model_file: &Path) -> Result<Vec<ReferenceValue>> {
+    let path = references_path(model_file);
+    let Ok(meta) = std::fs::metadata(&path) else { return Ok(Vec::new()) };
+    ensure!(
+        meta.is_file() && meta.len() <= MAX_REFERENCES_BYTES,
+        "{} is not a file of at most {MAX_REFERENCES_BYTES} bytes",
+        path.display()
+    );
+    let text = std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
+    let refs: Vec<ReferenceValue> = serde_json::from_str(&text)
+        .with_context(|| format!("{}: an array of {{\"label\", \"level\", \"source\"}}", path.display()))?;
+    for r in &refs {
+        ensure!(r.level.is_finite(), "{}: {} is not a finite number", path.display(), r.label);
+    }
+    Ok(refs)
+}
+
+fn file_of(config: &serde_json::Value) -> Result<&str> {
+    config
+        .get("pomdp")
+        .and_then(|p| p.get("file"))
+        .and_then(|f| f.as_str())
+        .filter(|f| !f.is_empty())
+        .context("the config names no model file (pomdp.file)")
+}
+
+impl Domain for PomdpFiles {
+    fn name(&self) -> &'static str {
+        "pomdp"
+    }
+    fn about(&self) -> &'static str {
+        "any discrete POMDP from a Cassandra .pomdp file (--domain pomdp:FILE); measured by the discounted return"
+    }
+    fn measure(&self) -> Measure {
+        Measure::DiscountedReturn
+    }
+    fn recipes(&self) -> &'static str {
+        "pomdp-file"
+    }
+    fn model_files(&self) -> bool {
+        true
+    }
+    fn figure(&self) -> &'static str {
+        "pomdp"
+    }
+    fn problem(&self, config: &serde_json::Value) -> Result<String> {
+        let file = Path::new(file_of(config)?);
+        Ok(file.file_name().map_or_else(|| file.display().to_string(), |n| n.to_string_lossy().into_owned()))
+    }
+    fn references(&self, config: &serde_json::Value) -> Result<Vec<ReferenceValue>> {
+        read_references(Path::new(file_of(config)?))
+    }
+}
 
 /// The absolute form of `--domain pomdp:FILE`'s file, so that a run directory's config names
 /// it wherever the run is resumed from.

@@ -12,7 +12,7 @@
 use anyhow::{Context, Result};
 
 use crate::contract::{Agent, Domain, Row};
-use crate::{baselines, dagger, experts, pomdp_file, rocksample};
+use crate::{baselines, dagger, experts, finger, pomdp_file, rocksample};
 
 #[cfg(doc)]
 use crate::contract::Entry;
@@ -40,6 +40,18 @@ pub static AGENTS: &[&dyn Agent] = &[
     &pomdp_file::DAGGER_MDP,
 ];
 
+/// Every domain, by name: the first is the default of `--domain`.
+pub static DOMAINS: &[&dyn Domain] = &[&finger::FINGER, &rocksample::ROCKSAMPLE, &pomdp_file::POMDP_FILES];
+
+/// The domain called `name`: where a name from outside (the command line, a results file)
+/// becomes a domain.
+pub fn find_domain(name: &str) -> Result<&'static dyn Domain> {
+    DOMAINS.iter().copied().find(|d| d.name() == name).with_context(|| {
+        let names: Vec<&str> = DOMAINS.iter().map(|d| d.name()).collect();
+        format!("unknown domain {name:?}; the domains are {}", names.join(", "))
+    })
+}
+
 /// The agent called `name`: where a name from outside (the command line, a manifest) becomes
 /// an agent.
 pub fn find(name: &str) -> Result<&'static dyn Agent> {
@@ -50,7 +62,7 @@ pub fn find(name: &str) -> Result<&'static dyn Agent> {
 }
 
 /// The agents of one domain, in run order.
-pub fn agents_of(domain: Domain) -> impl Iterator<Item = &'static dyn Agent> {
+pub fn agents_of(domain: &dyn Domain) -> impl Iterator<Item = &'static dyn Agent> + '_ {
     AGENTS.iter().copied().filter(move |a| a.domain() == domain)
 }
 
@@ -61,13 +73,13 @@ pub fn rows() -> impl Iterator<Item = (&'static dyn Agent, &'static Row)> {
 }
 
 /// The rows of one domain with their agents, in run order.
-pub fn rows_of(domain: Domain) -> impl Iterator<Item = (&'static dyn Agent, &'static Row)> {
+pub fn rows_of(domain: &dyn Domain) -> impl Iterator<Item = (&'static dyn Agent, &'static Row)> + '_ {
     rows().filter(move |(a, _)| a.domain() == domain)
 }
 
 /// The rows of one domain in the order of its legend and results table (Finger: Fig. 2's):
 /// every agent's own row in run order, then the full-history rows in run order.
-pub fn legend(domain: Domain) -> Vec<&'static Row> {
+pub fn legend(domain: &dyn Domain) -> Vec<&'static Row> {
     let (full, own): (Vec<&Row>, Vec<&Row>) = rows_of(domain).map(|(_, r)| r).partition(|r| r.full_history);
     own.into_iter().chain(full).collect()
 }
@@ -89,11 +101,17 @@ pub fn is_expert(agent: &dyn Agent) -> bool {
     AGENTS.iter().any(|a| a.expert().is_some_and(|e| e == agent))
 }
 
+/// The POMDP expert of `domain`: its first expert in run order, the one its tables measure the
+/// other rows against (`% of POMDP expert`).
+pub fn pomdp_expert(domain: &dyn Domain) -> Option<&'static dyn Agent> {
+    agents_of(domain).find(|a| is_expert(*a))
+}
+
 /// The table as `experiments agents --json [--domain D]` prints it: every agent (name, about,
 /// domain, expert, rows) and every row in run order with the agent that trains it and the
 /// expert run it needs first (`cargo xtask reproduce-figures --domain D` schedules these);
 /// with `domain`, only that domain's agents and rows.
-pub fn listing(domain: Option<Domain>) -> serde_json::Value {
+pub fn listing(domain: Option<&dyn Domain>) -> serde_json::Value {
     let wanted = |a: &dyn Agent| domain.is_none_or(|d| a.domain() == d);
     let agents: Vec<serde_json::Value> = AGENTS
         .iter()
@@ -122,7 +140,22 @@ pub fn listing(domain: Option<Domain>) -> serde_json::Value {
             })
         })
         .collect();
-    serde_json::json!({ "agents": agents, "rows": rows })
+    let domains: Vec<serde_json::Value> = DOMAINS
+        .iter()
+        .filter(|d| domain.is_none_or(|w| **d == w))
+        .map(|d| {
+            serde_json::json!({
+                "name": d.name(),
+                "about": d.about(),
+                "measure": d.measure(),
+                "recipes": d.recipes(),
+                "quick_recipes": d.quick_recipes(),
+                "model_files": d.model_files(),
+                "figure": d.figure(),
+            })
+        })
+        .collect();
+    serde_json::json!({ "domains": domains, "agents": agents, "rows": rows })
 }
 
 #[cfg(test)]
@@ -139,22 +172,13 @@ mod tests {
         Path::new(env!("CARGO_MANIFEST_DIR")).join("configs").join(set)
     }
 
-    /// The config set that holds each domain's validated recipes.
-    fn recipes(domain: Domain) -> &'static str {
-        match domain {
-            Domain::Finger => "full",
-            Domain::RockSample => "rocksample",
-            Domain::PomdpFile => "pomdp-file",
-        }
-    }
-
     #[test]
     fn every_agent_defaults_to_its_validated_recipe() {
         // A regression test: `train --agent pomdp-expert` without `--config` trained the authors'
         // schedule, which does not solve the task. The defaults are now the recipe that
         // `configs/full/<agent>.json` spells out, field for field.
         for agent in AGENTS {
-            let path = configs(recipes(agent.domain())).join(format!("{}.json", agent.name()));
+            let path = configs(agent.domain().recipes()).join(format!("{}.json", agent.name()));
             let text = std::fs::read_to_string(&path).unwrap();
             let from_file = agent.resolve(Some(&text), &path.display().to_string(), None).unwrap();
             let defaults = agent.resolve(None, "the defaults", None).unwrap();
@@ -165,6 +189,23 @@ mod tests {
                 agent.name(),
                 path.display()
             );
+        }
+    }
+
+    #[test]
+    fn every_row_of_every_domain_has_its_recipe_and_the_recipe_is_of_that_row() {
+        // `cargo xtask reproduce-figures --domain D` reads `<recipes>/<row>.json` for every row.
+        for &domain in DOMAINS {
+            let sets = std::iter::once(domain.recipes()).chain(domain.quick_recipes());
+            for set in sets {
+                for (agent, row) in rows_of(domain) {
+                    let path = configs(set).join(format!("{}.json", row.name));
+                    let text = std::fs::read_to_string(&path)
+                        .unwrap_or_else(|e| panic!("{domain:?}: {}: {e}", path.display()));
+                    let json = agent.resolve(Some(&text), &path.display().to_string(), None).unwrap().json;
+                    assert_eq!(crate::results::row_of(agent.name(), &json), row.name, "{}", path.display());
+                }
+            }
         }
     }
 
@@ -226,7 +267,11 @@ mod tests {
         let rows: Vec<&Row> = rows().map(|(_, r)| r).collect();
         let row_names: std::collections::BTreeSet<&str> = rows.iter().map(|r| r.name).collect();
         assert_eq!(row_names.len(), rows.len(), "row names are not unique");
-        for domain in Domain::ALL {
+        let domains: std::collections::BTreeSet<&str> = DOMAINS.iter().map(|d| d.name()).collect();
+        assert_eq!(domains.len(), DOMAINS.len(), "domain names are not unique");
+        for &domain in DOMAINS {
+            assert!(find_domain(domain.name()).is_ok_and(|d| d == domain));
+            assert!(configs(domain.recipes()).is_dir(), "{domain:?}: no config set {}", domain.recipes());
             let rows: Vec<&Row> = rows_of(domain).map(|(_, r)| r).collect();
             assert!(!rows.is_empty(), "{domain:?} has no rows");
             let mut places: Vec<usize> = rows.iter().filter_map(|r| legend_place(r.name)).collect();
@@ -260,7 +305,7 @@ mod tests {
             // same domain; every agent has exactly one row named after it, and full-history
             // rows named by the suffix.
             let other = agent.policy_kind() == PolicyKind::OtherDomain;
-            assert_eq!(other, agent.domain() != Domain::Finger, "{name}");
+            assert_eq!(other, agent.domain() != &crate::finger::FINGER as &dyn Domain, "{name}");
             if let Some(e) = agent.expert() {
                 assert_eq!(e.domain(), agent.domain(), "{name}");
             }
@@ -292,13 +337,17 @@ mod tests {
         assert_eq!(rows.len(), super::rows().count());
         // Each domain's listing holds its own agents and rows only: a Finger sweep never
         // schedules a RockSample row, nor the other way round.
-        let finger = listing(Some(Domain::Finger));
-        let rock = listing(Some(Domain::RockSample));
-        for (l, domain) in [(&finger, Domain::Finger), (&rock, Domain::RockSample)] {
+        let (f, r): (&dyn Domain, &dyn Domain) = (&crate::finger::FINGER, &rocksample::ROCKSAMPLE);
+        let finger = listing(Some(f));
+        let rock = listing(Some(r));
+        for (l, domain) in [(&finger, f), (&rock, r)] {
             let d = domain.name();
             assert_eq!(l["agents"].as_array().unwrap().len(), agents_of(domain).count(), "{d}");
             assert_eq!(l["rows"].as_array().unwrap().len(), rows_of(domain).count(), "{d}");
             assert!(l["rows"].as_array().unwrap().iter().all(|r| r["domain"] == d), "{d}");
+            assert_eq!(l["domains"].as_array().unwrap().len(), 1, "{d}");
+            assert_eq!(l["domains"][0]["name"], d);
+            assert_eq!(l["domains"][0]["recipes"], domain.recipes());
             // The legend places are 0..n, the order of `legend`.
             let mut places: Vec<u64> =
                 l["rows"].as_array().unwrap().iter().map(|r| r["legend"].as_u64().unwrap()).collect();
@@ -318,11 +367,7 @@ mod tests {
                 "rocksample-dagger-mdp-full-history"
             ]
         );
-        assert!(
-            legend(Domain::Finger)
-                .iter()
-                .all(|r| row(r.name).is_some_and(|(a, _)| a.domain() == Domain::Finger))
-        );
+        assert!(legend(f).iter().all(|r| row(r.name).is_some_and(|(a, _)| a.domain() == f)));
         let dagger = rows.iter().find(|r| r["row"] == "dagger-mdp-full-history").unwrap();
         assert_eq!(dagger["agent"], "dagger-mdp");
         assert_eq!(dagger["expert"], "mdp-expert");

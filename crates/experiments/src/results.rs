@@ -1,22 +1,25 @@
-//! The results table: per agent the final success over seeds next to the paper's claim.
+//! The results table and the learning-curve figure of one domain's runs: per row the final
+//! value of the domain's measure over seeds, next to the row's claim and the domain's
+//! references. Finger's are the paper's Fig. 2 and `results.md`; RockSample's and a `.pomdp`
+//! file's are the same table and figure on the discounted return, against SARSOP's value and
+//! the bounds their domain supplies ([`Domain::references`]).
 //!
 //! Built from run directories only (their manifests, configs and curves), so the table can be
 //! rebuilt at any time, and from the union of several shards' runs, without training again.
-//! Its rows, their order and the paper's claims are the registry's ([`contract::Row`]).
+//! Its rows, their order and their claims are the registry's ([`contract::Row`]).
 
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
-use anyhow::{Context, Result};
+use anyhow::{Context, Result, bail, ensure};
 use serde::Serialize;
 
 use agents::profile::PhaseTimes;
 
-use crate::contract::{self, Domain};
+use crate::contract::{self, DISCOUNTED_RETURN, Domain, Measure, ReferenceValue};
 use crate::curve;
-use crate::experts;
-use crate::figures::{self, AgentCurves, Reference};
+use crate::figures::{self, AgentCurves, LegendCorner, Reference, RowStyle, YAxis};
 use crate::registry;
 use crate::run::{RunDir, Status};
 use crate::stats;
@@ -45,18 +48,27 @@ pub struct AgentResult {
     pub agent: String,
     /// The seeds of its complete runs.
     pub seeds: Vec<u64>,
-    /// Final success over the final evaluation's episodes.
+    /// Final success over the final evaluation's episodes (RockSample: the exit rate).
     pub final_success: Spread,
+    /// Final discounted return over the final evaluation's episodes, for a domain measured by
+    /// it.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub final_discounted_return: Option<Spread>,
     /// Mean episode length at the final evaluation.
     pub final_mean_length: Spread,
-    /// Mean final success as a percentage of the POMDP expert's mean final success.
+    /// The mean final measure as a percentage of the domain's POMDP expert's
+    /// ([`registry::pomdp_expert`]).
     pub pct_of_pomdp_expert: Option<f64>,
+    /// The mean final measure as a percentage of each reference value, by label.
+    #[serde(skip_serializing_if = "BTreeMap::is_empty")]
+    pub pct_of_reference: BTreeMap<String, f64>,
     /// Environment steps consumed per run.
     pub env_steps: Spread,
     /// Training wall time per run, seconds.
     pub wall_s: Spread,
-    /// Where each run's learning curve stopped rising ([`stats::plateau`]), by seed order;
-    /// `None` for a run still rising at its end.
+    /// Where each run's success curve stopped rising ([`stats::plateau`]), by seed order;
+    /// `None` for a run still rising at its end. Empty for a domain measured by the
+    /// discounted return, whose scale the rule's tolerance (in success points) does not fit.
     pub plateau: Vec<Option<stats::Plateau>>,
     /// Episodes of each final evaluation.
     pub eval_episodes: u64,
@@ -130,8 +142,16 @@ impl Profile {
 /// The whole table.
 #[derive(Clone, Debug, Serialize)]
 pub struct Results {
-    /// One row per agent with at least one complete run, in the registry's legend order
-    /// ([`registry::legend`] of Finger), then any row found that the registry does not list.
+    /// The domain's name (`finger`, `rocksample`, `pomdp`).
+    pub domain: String,
+    /// The problem its runs played ([`Domain::problem`]).
+    pub problem: String,
+    /// What the rows are measured by.
+    pub measure: Measure,
+    /// The values the rows are compared with ([`Domain::references`]).
+    pub references: Vec<ReferenceValue>,
+    /// One row per row of the domain with at least one complete run, in the registry's legend
+    /// order ([`registry::legend`]).
     pub agents: Vec<AgentResult>,
     /// Runs found but not complete (interrupted), by directory.
     pub incomplete: Vec<String>,
@@ -200,42 +220,103 @@ pub(crate) fn load_runs(runs_dir: &Path) -> Result<Loaded> {
     Ok((by_agent, incomplete))
 }
 
-/// Builds the table from every run directory under `runs_dir`.
-pub fn collect(runs_dir: &Path) -> Result<Results> {
-    let (by_agent, incomplete) = load_runs(runs_dir)?;
-    let expert_mean = by_agent.get(experts::POMDP_EXPERT.name).map(|runs| {
-        stats::mean(
-            &runs
-                .iter()
-                .filter_map(|r| r.manifest.final_eval.as_ref().map(|e| e.success_rate))
-                .collect::<Vec<_>>(),
-        )
-    });
+/// The complete runs of `domain`'s rows under `runs_dir`, by row, with the incomplete runs
+/// of the directory and the one problem they all played (a table holds one problem: two
+/// RockSample instances, or two model files, are two sweeps).
+fn load_domain(runs_dir: &Path, domain: &dyn Domain) -> Result<(Loaded, String)> {
+    let (mut by_row, incomplete) = load_runs(runs_dir)?;
+    by_row.retain(|row, _| registry::row(row).is_some_and(|(a, _)| a.domain() == domain));
+    let mut problems = BTreeMap::new();
+    for r in by_row.values().flatten() {
+        let p = domain.problem(&r.config).with_context(|| r.dir.display().to_string())?;
+        problems.entry(p).or_insert_with(|| r.dir.display().to_string());
+    }
+    let mut it = problems.into_iter();
+    let Some((problem, _)) = it.next() else {
+        bail!("{} holds no complete run of a {} row", runs_dir.display(), domain.name())
+    };
+    if let Some((other, dir)) = it.next() {
+        bail!("the runs played two problems, {problem} and {other} ({dir}): one table, one problem");
+    }
+    Ok(((by_row, incomplete), problem))
+}
+
+/// The final value of `domain`'s measure in a run (its manifest's final evaluation).
+fn final_value(domain: &dyn Domain, r: &LoadedRun) -> Result<f64> {
+    let e = r
+        .manifest
+        .final_eval
+        .as_ref()
+        .with_context(|| format!("{}: no final evaluation", r.dir.display()))?;
+    match domain.measure() {
+        Measure::SuccessRate => Ok(e.success_rate),
+        Measure::DiscountedReturn => e.metrics.get(DISCOUNTED_RETURN).copied().with_context(|| {
+            format!(
+                "{}: the final evaluation recorded no {DISCOUNTED_RETURN} (a run trained before it was recorded; train it again)",
+                r.dir.display()
+            )
+        }),
+    }
+}
+
+/// A run's curve of `domain`'s measure: `(env_steps, value)` per evaluation.
+fn measure_curve(domain: &dyn Domain, dir: &Path) -> Result<Vec<(f64, f64)>> {
+    let path = dir.join("curve.csv");
+    let c = curve::read(&path)?;
+    match domain.measure() {
+        Measure::SuccessRate => Ok(c.rows.iter().map(|r| (r.env_steps as f64, r.eval_success)).collect()),
+        Measure::DiscountedReturn => {
+            let col = c.metric_names.iter().position(|n| n == DISCOUNTED_RETURN).with_context(|| {
+                format!("{} has no {DISCOUNTED_RETURN} column (train the run again)", path.display())
+            })?;
+            Ok(c.rows.iter().filter_map(|r| r.metrics.get(col).map(|&v| (r.env_steps as f64, v))).collect())
+        }
+    }
+}
+
+/// Builds `domain`'s table from every run directory under `runs_dir`.
+pub fn collect(runs_dir: &Path, domain: &dyn Domain) -> Result<Results> {
+    let ((by_row, incomplete), problem) = load_domain(runs_dir, domain)?;
+    let first = by_row.values().flatten().next().map(|r| &r.config);
+    let references = match first {
+        Some(c) => domain.references(c)?,
+        None => Vec::new(),
+    };
+    let expert_mean = registry::pomdp_expert(domain)
+        .and_then(|e| by_row.get(e.name()))
+        .map(|runs| runs.iter().map(|r| final_value(domain, r)).collect::<Result<Vec<f64>>>())
+        .transpose()?
+        .map(|v| stats::mean(&v));
+    let discounted = domain.measure() == Measure::DiscountedReturn;
     let mut agents = Vec::new();
-    let legend = registry::legend(Domain::Finger);
-    // Then any row nobody listed; another domain's rows (RockSample's) have their own table.
-    let unlisted = |k: &&String| registry::row(k).is_none();
-    let order = legend
-        .iter()
-        .map(|r| (r.name.to_string(), r.claim.to_string()))
-        .chain(by_agent.keys().filter(unlisted).map(|k| (k.clone(), String::new())));
-    for (agent, claim) in order {
-        let Some(runs) = by_agent.get(&agent) else { continue };
+    for row in registry::legend(domain) {
+        let Some(runs) = by_row.get(row.name) else { continue };
         let evals: Vec<_> = runs.iter().filter_map(|r| r.manifest.final_eval.clone()).collect();
-        let success = Spread::of(evals.iter().map(|e| e.success_rate).collect());
-        let pct = expert_mean.filter(|m| *m > 0.0).map(|m| 100.0 * success.mean / m);
+        let values = Spread::of(runs.iter().map(|r| final_value(domain, r)).collect::<Result<_>>()?);
+        // A percentage of a negative reference (Tag's returns) reads as "how many times as
+        // much cost"; of zero, nothing.
+        let pct = |of: f64| (of != 0.0).then(|| 100.0 * values.mean / of);
         agents.push(AgentResult {
-            agent: agent.clone(),
+            agent: row.name.to_string(),
             seeds: runs.iter().map(|r| r.seed).collect(),
+            final_success: Spread::of(evals.iter().map(|e| e.success_rate).collect()),
             final_mean_length: Spread::of(evals.iter().map(|e| e.mean_length).collect()),
-            final_success: success,
-            pct_of_pomdp_expert: pct,
+            pct_of_pomdp_expert: expert_mean.and_then(pct),
+            pct_of_reference: references
+                .iter()
+                .filter_map(|r| Some((r.label.clone(), pct(r.level)?)))
+                .collect(),
+            final_discounted_return: discounted.then(|| values.clone()),
             env_steps: Spread::of(runs.iter().map(|r| r.manifest.env_steps as f64).collect()),
             wall_s: Spread::of(runs.iter().map(|r| r.manifest.wall_s).collect()),
-            plateau: runs.iter().map(|r| run_plateau(&r.dir)).collect::<Result<_>>()?,
+            plateau: if discounted {
+                Vec::new()
+            } else {
+                runs.iter().map(|r| run_plateau(&r.dir)).collect::<Result<_>>()?
+            },
             eval_episodes: evals.first().map_or(0, |e| e.episodes),
             eval_greedy: evals.first().is_some_and(|e| e.greedy),
-            paper_claim: claim,
+            paper_claim: row.claim.to_string(),
             commits: {
                 let mut c: Vec<String> = runs.iter().map(|r| r.manifest.commit.clone()).collect();
                 c.dedup();
@@ -245,7 +326,14 @@ pub fn collect(runs_dir: &Path) -> Result<Results> {
             profile: Profile::of(runs),
         });
     }
-    Ok(Results { agents, incomplete })
+    Ok(Results {
+        domain: domain.name().to_string(),
+        problem,
+        measure: domain.measure(),
+        references,
+        agents,
+        incomplete,
+    })
 }
 
 /// The plateau of the run in `dir`, from its `curve.csv`.
@@ -263,10 +351,35 @@ fn plateau_cell(p: &Option<stats::Plateau>) -> String {
     }
 }
 
-/// Renders the table as Markdown.
+/// Renders the table as Markdown: the columns of the domain's measure, then where the time
+/// went.
 pub fn markdown(results: &Results, preamble: &str) -> String {
     let mut s = String::new();
-    let _ = writeln!(s, "# Results\n\n{preamble}\n");
+    let _ = writeln!(s, "# {} results\n\n{preamble}\n", results.problem);
+    match results.measure {
+        Measure::SuccessRate => success_table(results, &mut s),
+        Measure::DiscountedReturn => return_table(results, &mut s),
+    }
+    profile_markdown(results, &mut s);
+    if !results.incomplete.is_empty() {
+        let _ = writeln!(s, "\nIncomplete runs (not in the table): {}.", results.incomplete.join(", "));
+    }
+    let commits: std::collections::BTreeSet<&str> =
+        results.agents.iter().flat_map(|a| a.commits.iter().map(String::as_str)).collect();
+    let _ = writeln!(s, "\nCommits: {}.", commits.into_iter().collect::<Vec<_>>().join(", "));
+    s
+}
+
+fn seeds_line(results: &Results) -> String {
+    results.agents.iter().map(|a| format!("`{}` {:?}", a.agent, a.seeds)).collect::<Vec<_>>().join(", ")
+}
+
+fn mode(greedy: bool) -> &'static str {
+    if greedy { "greedy" } else { "sampled" }
+}
+
+/// The table of a domain measured by the success rate (Finger's, the paper's).
+fn success_table(results: &Results, s: &mut String) {
     let _ = writeln!(
         s,
         "| agent | final success (mean ± std) | per seed | % of POMDP expert | plateau per seed | mean length | env steps | wall time per run | eval episodes | paper |"
@@ -294,7 +407,7 @@ pub fn markdown(results: &Results, preamble: &str) -> String {
             a.env_steps.mean,
             a.wall_s.mean,
             a.eval_episodes,
-            if a.eval_greedy { "greedy" } else { "sampled" },
+            mode(a.eval_greedy),
             a.paper_claim
         );
     }
@@ -304,16 +417,60 @@ pub fn markdown(results: &Results, preamble: &str) -> String {
         stats::PLATEAU_WINDOW,
         100.0 * stats::PLATEAU_TOLERANCE,
         stats::PLATEAU_WINDOW,
-        results.agents.iter().map(|a| format!("`{}` {:?}", a.agent, a.seeds)).collect::<Vec<_>>().join(", ")
+        seeds_line(results)
     );
-    profile_markdown(results, &mut s);
-    if !results.incomplete.is_empty() {
-        let _ = writeln!(s, "\nIncomplete runs (not in the table): {}.", results.incomplete.join(", "));
+}
+
+/// The table of a domain measured by the discounted return (RockSample's, a `.pomdp` file's).
+fn return_table(results: &Results, s: &mut String) {
+    let refs: Vec<String> =
+        results.references.iter().map(|r| format!("{} {} ({})", r.label, r.level, r.source)).collect();
+    let refs = if refs.is_empty() { "none given".to_string() } else { refs.join("; ") };
+    let _ = writeln!(
+        s,
+        "{}: the discounted return `Σ γ^t r_t` of each run's final evaluation, in the problem's own rewards. References: {refs}.\n",
+        results.problem
+    );
+    let mut head =
+        "| agent | final discounted return (mean ± std) | per seed | % of POMDP expert |".to_string();
+    for r in &results.references {
+        let _ = write!(head, " % of {} |", r.label);
     }
-    let commits: std::collections::BTreeSet<&str> =
-        results.agents.iter().flat_map(|a| a.commits.iter().map(String::as_str)).collect();
-    let _ = writeln!(s, "\nCommits: {}.", commits.into_iter().collect::<Vec<_>>().join(", "));
-    s
+    head.push_str(" success rate | mean length | env steps | wall time per run | eval episodes | target |");
+    let _ = writeln!(s, "{head}");
+    let _ = writeln!(s, "|{}", "---|".repeat(10 + results.references.len()));
+    let pct = |p: Option<f64>| p.map_or("–".to_string(), |p| format!("{p:.1}%"));
+    for a in &results.agents {
+        let Some(ret) = &a.final_discounted_return else { continue };
+        let per_seed = ret.per_seed.iter().map(|v| format!("{v:.3}")).collect::<Vec<_>>().join(", ");
+        let mut row = format!(
+            "| `{}` | {:.3} ± {:.3} | {per_seed} | {} |",
+            a.agent,
+            ret.mean,
+            ret.std,
+            pct(a.pct_of_pomdp_expert)
+        );
+        for r in &results.references {
+            let _ = write!(row, " {} |", pct(a.pct_of_reference.get(&r.label).copied()));
+        }
+        let _ = write!(
+            row,
+            " {:.1}% | {:.1} | {:.0} | {:.0} s | {} {} | {} |",
+            100.0 * a.final_success.mean,
+            a.final_mean_length.mean,
+            a.env_steps.mean,
+            a.wall_s.mean,
+            a.eval_episodes,
+            mode(a.eval_greedy),
+            a.paper_claim
+        );
+        let _ = writeln!(s, "{row}");
+    }
+    let _ = writeln!(
+        s,
+        "\nThe final evaluation of each run: that many episodes per seed, from start states drawn with the run's evaluation seed, rewards as the problem defines them (no training shaping). Success rate: episodes that end with a positive return (RockSample: the exit east). Seeds: {}.",
+        seeds_line(results)
+    );
 }
 
 /// The table of where each row's wall time went, for the rows whose runs all timed it.
@@ -353,60 +510,116 @@ fn profile_markdown(results: &Results, s: &mut String) {
     );
 }
 
-/// Fig. 2's caption: how many seeds each curve averages (when all agents have the same count),
-/// and what the band and the dashed lines are.
-fn fig2_title(agents: &[AgentCurves]) -> String {
+/// The figure's caption: the problem, the measure, how many seeds each curve averages (when
+/// all rows have the same count), and what the band and the dashed lines are.
+fn title(results: &Results, agents: &[AgentCurves], experts_dashed: bool) -> String {
     let counts: std::collections::BTreeSet<usize> = agents.iter().map(|a| a.runs.len()).collect();
     let seeds = match (counts.len(), counts.first()) {
         (1, Some(n)) => format!("mean over {n} seeds"),
         _ => "mean over seeds".to_string(),
     };
-    format!("Finger: success rate ({seeds}, 95% bootstrap band; dashed: experts)")
+    let dashed = if experts_dashed { "; dashed: experts" } else { "" };
+    match results.measure {
+        Measure::SuccessRate => {
+            format!("{}: success rate ({seeds}, 95% bootstrap band{dashed})", results.problem)
+        }
+        Measure::DiscountedReturn => {
+            let greedy = results.agents.iter().all(|a| a.eval_greedy);
+            let how = if greedy { "greedy evaluation" } else { "evaluation" };
+            // Short enough for the figure's width at the caption's size.
+            format!("{}: discounted return, {how} ({seeds}, 95% band{dashed})", results.problem)
+        }
+    }
 }
 
-/// The success curves of every agent, for Fig. 2, and the experts' final levels.
-pub fn curves(runs_dir: &Path) -> Result<(Vec<AgentCurves>, Vec<Reference>)> {
-    let (by_agent, _) = load_runs(runs_dir)?;
+/// The styles of a domain's reference lines: thin dashed grey and black, then the palette's
+/// greys, never a row's hue.
+fn reference_style(i: usize) -> RowStyle {
+    let rgb = [figures::GREY, figures::BLACK_RGB, (160, 160, 160)][i % 3];
+    RowStyle { rgb, dash: figures::Dash::Dashed, marker: figures::Marker::Cross }
+}
+
+/// The curves of every row of `domain` and the reference lines: the domain's references, and
+/// the experts' final levels where the domain draws them (Fig. 2).
+pub fn curves(
+    runs_dir: &Path,
+    domain: &dyn Domain,
+    results: &Results,
+) -> Result<(Vec<AgentCurves>, Vec<Reference>)> {
+    let ((by_row, _), _) = load_domain(runs_dir, domain)?;
     let mut out = Vec::new();
-    let mut refs = Vec::new();
-    for row in registry::legend(Domain::Finger) {
-        let agent = row.name;
-        let Some(runs) = by_agent.get(agent) else { continue };
-        let expert = !row.full_history && registry::row(agent).is_some_and(|(a, _)| registry::is_expert(a));
-        let mut curves = Vec::new();
-        for r in runs {
-            let c = curve::read(&r.dir.join("curve.csv"))?;
-            curves
-                .push(c.rows.iter().map(|row| (row.env_steps as f64, row.eval_success)).collect::<Vec<_>>());
-        }
-        if expert {
-            let finals: Vec<f64> =
-                runs.iter().filter_map(|r| r.manifest.final_eval.as_ref().map(|e| e.success_rate)).collect();
+    let mut refs: Vec<Reference> = results
+        .references
+        .iter()
+        .enumerate()
+        .map(|(i, r)| Reference { label: r.label.clone(), style: reference_style(i), level: r.level })
+        .collect();
+    for row in registry::legend(domain) {
+        let Some(runs) = by_row.get(row.name) else { continue };
+        let curves = runs.iter().map(|r| measure_curve(domain, &r.dir)).collect::<Result<Vec<_>>>()?;
+        let expert =
+            !row.full_history && registry::row(row.name).is_some_and(|(a, _)| registry::is_expert(a));
+        if expert && domain.experts_as_references() {
+            let finals = runs.iter().map(|r| final_value(domain, r)).collect::<Result<Vec<f64>>>()?;
             refs.push(Reference {
-                label: agent.to_string(),
-                style: figures::style_of(agent),
+                label: row.name.to_string(),
+                style: figures::style_of(row.name),
                 level: stats::mean(&finals),
             });
         }
-        out.push(AgentCurves { label: agent.to_string(), style: figures::style_of(agent), runs: curves });
+        out.push(AgentCurves {
+            label: row.name.to_string(),
+            style: figures::style_of(row.name),
+            runs: curves,
+        });
     }
     Ok((out, refs))
 }
 
-/// Writes `fig2.{png,svg}`, `results.json` and `results.md` into `out_dir`.
+/// The drawn range of a return axis: every evaluation after training began, and the
+/// references, with a margin.
+fn y_range(agents: &[AgentCurves], references: &[Reference]) -> (f64, f64) {
+    let values = agents
+        .iter()
+        .flat_map(|a| a.runs.iter().flatten().filter(|p| p.0 > 0.0).map(|p| p.1))
+        .chain(references.iter().map(|r| r.level))
+        .filter(|v| v.is_finite());
+    let (lo, hi) = values.fold((0.0f64, 0.0f64), |(lo, hi), v| (lo.min(v), hi.max(v)));
+    let pad = 0.05 * (hi - lo).max(1e-3);
+    (lo - if lo < 0.0 { pad } else { 0.0 }, hi + pad)
+}
+
+/// Writes `domain`'s figure (`<figure>.{png,svg}`: Fig. 2 for Finger), `results.json` and
+/// `results.md` into `out_dir`.
 ///
 /// Every run is read before the first file is written, so that a run that does not read (a
 /// missing or damaged file) leaves the previous output as it was. Each file is then replaced
 /// whole ([`crate::durable`]): a kill leaves every file either as it was or as it is now, never
 /// half of one (the four files are four renames, so a kill between two can leave an old
 /// `results.md` beside a new `results.json`, both whole).
-pub fn write_all(runs_dir: &Path, out_dir: &Path, preamble: &str) -> Result<Results> {
-    let (agents, refs) = curves(runs_dir)?;
-    let results = collect(runs_dir)?;
+pub fn write_all(runs_dir: &Path, out_dir: &Path, preamble: &str, domain: &dyn Domain) -> Result<Results> {
+    let results = collect(runs_dir, domain)?;
+    let (agents, refs) = curves(runs_dir, domain, &results)?;
+    ensure!(!agents.is_empty(), "{} holds no {} row's runs", runs_dir.display(), domain.name());
     let json = serde_json::to_string_pretty(&results)?;
     let md = markdown(&results, preamble);
     std::fs::create_dir_all(out_dir).with_context(|| format!("creating {}", out_dir.display()))?;
-    figures::fig2(&out_dir.join("fig2"), &fig2_title(&agents), &agents, &refs)?;
+    let stem = out_dir.join(domain.figure());
+    let title = title(&results, &agents, domain.experts_as_references());
+    match domain.measure() {
+        Measure::SuccessRate => figures::fig2(&stem, &title, &agents, &refs)?,
+        Measure::DiscountedReturn => {
+            let axis = YAxis {
+                desc: "discounted return",
+                range: y_range(&agents, &refs),
+                reference_label: |r| format!("{} {:.2}", r.label, r.level),
+                // Lower right: the imitation rows rise at the left within their first steps,
+                // the experts' curves at the right start low and climb.
+                legend: LegendCorner::LowerRight,
+            };
+            figures::learning_curves(&stem, &title, &axis, &agents, &refs)?;
+        }
+    }
     crate::durable::write(&out_dir.join("results.json"), json.as_bytes())?;
     crate::durable::write(&out_dir.join("results.md"), md.as_bytes())?;
     Ok(results)
@@ -416,20 +629,37 @@ pub fn write_all(runs_dir: &Path, out_dir: &Path, preamble: &str) -> Result<Resu
 mod tests {
     use super::*;
     use crate::curve::{CurveRow, CurveWriter};
+    use crate::finger::FINGER;
+    use crate::pomdp_file::POMDP_FILES;
+    use crate::rocksample::ROCKSAMPLE;
     use crate::run::EvalSummary;
 
     fn fake_run(root: &Path, agent: &str, seed: u64, success: f64) {
+        fake_run_with(root, agent, seed, success, &serde_json::json!({"seed": seed}), None);
+    }
+
+    /// A complete run whose curve rises to `success` (and, with `ret`, whose evaluations
+    /// record a discounted return rising to it).
+    fn fake_run_with(
+        root: &Path,
+        agent: &str,
+        seed: u64,
+        success: f64,
+        config: &serde_json::Value,
+        ret: Option<f64>,
+    ) {
         let dir = root.join(format!("{agent}__seed{seed}"));
-        let run = RunDir::create(&dir, agent, seed, &serde_json::json!({"seed": seed})).unwrap();
-        let mut w = CurveWriter::create(&run.curve_path(), &[]).unwrap();
-        for (i, s) in [0.0, success / 2.0, success].iter().enumerate() {
+        let run = RunDir::create(&dir, agent, seed, config).unwrap();
+        let names: &[&str] = if ret.is_some() { &[DISCOUNTED_RETURN] } else { &[] };
+        let mut w = CurveWriter::create(&run.curve_path(), names).unwrap();
+        for (i, f) in [0.0, 0.5, 1.0].iter().enumerate() {
             let row = CurveRow {
                 env_steps: 1000 * i as u64,
                 wall_s: i as f64,
-                eval_success: *s,
+                eval_success: success * f,
                 eval_mean_length: 50.0,
                 eval_episodes: 100,
-                metrics: vec![],
+                metrics: ret.map(|r| vec![r * f]).unwrap_or_default(),
             };
             w.push(&row).unwrap();
         }
@@ -444,7 +674,7 @@ mod tests {
             episodes: 1000,
             seed: 77,
             greedy: true,
-            metrics: Default::default(),
+            metrics: ret.map(|r| (DISCOUNTED_RETURN.to_string(), r)).into_iter().collect(),
         });
         m.profile = Some(PhaseTimes { env_s: 0.5, act_s: 0.25, update_s: 0.25, ..PhaseTimes::default() });
         m.final_eval_s = Some(0.5);
@@ -467,7 +697,8 @@ mod tests {
         RunDir::create(&runs.join("drqn__seed0"), "drqn", 0, &serde_json::json!({})).unwrap();
         // Another domain's run has its own table, not a row of this one.
         fake_run(&runs, "rocksample-pomdp-expert", 0, 1.0);
-        let results = write_all(&runs, &root.join("out"), "test").unwrap();
+        let results = write_all(&runs, &root.join("out"), "test", &FINGER).unwrap();
+        assert_eq!((results.domain.as_str(), results.problem.as_str()), ("finger", "Finger"));
         assert_eq!(results.agents.len(), 2);
         assert_eq!(results.agents[0].seeds, [0, 1]);
         let dagger = &results.agents[1];
@@ -487,7 +718,7 @@ mod tests {
         assert!(root.join("out/fig2.png").is_file() && root.join("out/fig2.svg").is_file());
         // A run directory without a manifest is listed, not skipped in silence.
         std::fs::create_dir_all(runs.join("drqn__seed1")).unwrap();
-        let results = collect(&runs).unwrap();
+        let results = collect(&runs, &FINGER).unwrap();
         assert_eq!(results.incomplete.len(), 2);
         assert!(
             results.incomplete[1].ends_with("drqn__seed1 (no manifest.json)"),
@@ -506,17 +737,87 @@ mod tests {
         fake_run(&runs, "pomdp-expert", 0, 1.0);
         fake_run(&runs, "dagger-pomdp", 0, 0.9);
         let out = root.join("out");
-        write_all(&runs, &out, "first").unwrap();
+        write_all(&runs, &out, "first", &FINGER).unwrap();
         let files = ["fig2.png", "fig2.svg", "results.json", "results.md"];
         let before: Vec<Vec<u8>> = files.iter().map(|f| std::fs::read(out.join(f)).unwrap()).collect();
         fake_run(&runs, "dagger-pomdp", 1, 0.95);
         std::fs::remove_file(runs.join("dagger-pomdp__seed1").join("curve.csv")).unwrap();
-        let err = format!("{:#}", write_all(&runs, &out, "second").unwrap_err());
+        let err = format!("{:#}", write_all(&runs, &out, "second", &FINGER).unwrap_err());
         assert!(err.contains("dagger-pomdp__seed1/curve.csv"), "{err}");
         for (f, b) in files.iter().zip(&before) {
             assert_eq!(&std::fs::read(out.join(f)).unwrap(), b, "{f} was rewritten");
         }
         assert_eq!(std::fs::read_dir(&out).unwrap().count(), files.len(), "a temporary file was left");
         std::fs::remove_dir_all(&root).unwrap();
+    }
+
+    #[test]
+    fn a_file_domain_has_the_same_table_and_figure_on_the_discounted_return() {
+        let root = std::env::temp_dir().join(format!("results-file-test-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&root);
+        let runs = root.join("runs");
+        std::fs::create_dir_all(&runs).unwrap();
+        // The model file is not read; the references written beside it are.
+        let model = root.join("maze.pomdp");
+        std::fs::write(&model, "").unwrap();
+        std::fs::write(
+            root.join("maze.references.json"),
+            r#"[{"label": "SARSOP", "level": 0.5, "source": "a test"}, {"label": "QMDP policy", "level": 0.1, "source": "a test"}]"#,
+        )
+        .unwrap();
+        let config = serde_json::json!({"pomdp": {"file": model.display().to_string()}});
+        fake_run_with(&runs, "file-pomdp-expert", 0, 0.0, &config, Some(0.48));
+        fake_run_with(&runs, "file-pomdp-expert", 1, 0.0, &config, Some(0.52));
+        fake_run_with(&runs, "file-dagger-pomdp", 0, 0.0, &config, Some(0.45));
+        // A Finger run beside them is not a row of this table.
+        fake_run(&runs, "pomdp-expert", 0, 1.0);
+        let out = root.join("out");
+        let results = write_all(&runs, &out, "test", &POMDP_FILES).unwrap();
+        assert_eq!(results.problem, "maze.pomdp");
+        assert_eq!(results.measure, Measure::DiscountedReturn);
+        assert_eq!(results.references.len(), 2);
+        let rows: Vec<&str> = results.agents.iter().map(|a| a.agent.as_str()).collect();
+        assert_eq!(rows, ["file-pomdp-expert", "file-dagger-pomdp"]);
+        let dagger = &results.agents[1];
+        assert_eq!(dagger.final_discounted_return.as_ref().unwrap().per_seed, [0.45]);
+        assert!((dagger.pct_of_pomdp_expert.unwrap() - 90.0).abs() < 1e-9);
+        assert!((dagger.pct_of_reference["SARSOP"] - 90.0).abs() < 1e-9);
+        assert!(dagger.plateau.is_empty());
+        let md = std::fs::read_to_string(out.join("results.md")).unwrap();
+        assert!(md.starts_with("# maze.pomdp results"), "{md}");
+        assert!(md.contains("| % of SARSOP | % of QMDP policy |"), "{md}");
+        assert!(
+            md.contains("| `file-dagger-pomdp` | 0.450 ± 0.000 | 0.450 | 90.0% | 90.0% | 450.0% |"),
+            "{md}"
+        );
+        assert!(out.join("pomdp.png").is_file());
+        let svg = std::fs::read_to_string(out.join("pomdp.svg")).unwrap();
+        assert!(svg.contains("discounted return") && svg.contains("SARSOP 0.50"), "no axis or reference");
+        // Runs of two files are two tables.
+        let other = root.join("other.pomdp");
+        std::fs::write(&other, "").unwrap();
+        let config = serde_json::json!({"pomdp": {"file": other.display().to_string()}});
+        fake_run_with(&runs, "file-dagger-mdp", 0, 0.0, &config, Some(0.2));
+        let err = format!("{:#}", collect(&runs, &POMDP_FILES).unwrap_err());
+        assert!(err.contains("two problems"), "{err}");
+        // A domain with no run of its rows has no table.
+        let err = format!("{:#}", collect(&runs, &ROCKSAMPLE).unwrap_err());
+        assert!(err.contains("no complete run"), "{err}");
+        std::fs::remove_dir_all(&root).unwrap();
+    }
+
+    #[test]
+    fn the_return_axis_holds_every_trained_point_and_the_references() {
+        let a = AgentCurves {
+            label: "x".into(),
+            style: reference_style(0),
+            // The untrained point at step 0 (-100: an illegal first move) is not drawn.
+            runs: vec![vec![(0.0, -100.0), (10.0, -5.0), (20.0, 12.0)]],
+        };
+        let r = Reference { label: "QMDP".into(), style: reference_style(1), level: 27.7 };
+        let (lo, hi) = y_range(std::slice::from_ref(&a), std::slice::from_ref(&r));
+        assert!(lo < -5.0 && lo > -100.0 && hi > 27.7, "{lo} {hi}");
+        let (lo, _) = y_range(&[AgentCurves { runs: vec![vec![(10.0, 3.0)]], ..a }], &[r]);
+        assert_eq!(lo, 0.0);
     }
 }

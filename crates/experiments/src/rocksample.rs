@@ -30,12 +30,12 @@ use agents::trainer::{EnvFactory, Features};
 use agents::{MlpActorCritic, MlpShape};
 use anyhow::{Context, Result, bail, ensure};
 use rl_core::{Env, EnvSpec, Privileged, Step};
-use rock_sample::{
-    BeliefInput, ILLEGAL_PENALTY, RockBeliefEnv, RockObs, RockSample, RockSampleError,
-};
+use rock_sample::{BeliefInput, ILLEGAL_PENALTY, Qmdp, RockBeliefEnv, RockObs, RockSample, RockSampleError};
 use serde::{Deserialize, Serialize};
 
-use crate::contract::{Agent, AgentConfig, Domain, Entry, ExpertRun, PolicySpec, Row, RunConfig};
+use crate::contract::{
+    Agent, AgentConfig, Domain, Entry, ExpertRun, Measure, PolicySpec, ReferenceValue, Row, RunConfig,
+};
 use crate::run::{RunDir, read_checkpoint};
 
 /// A standard instance, by the name its configs use.
@@ -61,6 +61,91 @@ impl Instance {
             Instance::R5x5 => RockSample::instance_5_5(),
             Instance::R7x8 => RockSample::instance_7_8(),
         }
+    }
+}
+
+impl Instance {
+    /// `RockSample(7,8)`.
+    pub fn title(self) -> String {
+        let m = self.model();
+        format!("RockSample({},{})", m.n(), m.k())
+    }
+}
+
+/// The discounted return of a SARSOP policy on RockSample(7,8), measured for this project
+/// (`docs/results/rocksample.md`, "SARSOP on the same instance"): the solver of Kurniawati,
+/// Hsu and Lee built from its public source, run for 300 s on the `RockSample_7_8.pomdpx` it
+/// ships (whose start bound `V_MDP(b₀)` = 28.5048 is this crate's to every digit), its policy
+/// simulated 10,000 times for 100 steps: 21.40, 95% interval 21.29–21.51. The literature's
+/// "about 21.3" is that value.
+pub const SARSOP_7_8: f64 = 21.40;
+
+/// SARSOP's discounted return on `instance`, measured for this project, with how it was
+/// measured (`docs/results/rocksample.md`). (4,4) and (5,5) have no instance file of the
+/// solver's, and their sensors (the authors' generator scripts) need not be those of the
+/// published figures, so SARSOP was run on this crate's own model of each.
+pub fn sarsop(instance: Instance) -> (f64, &'static str) {
+    match instance {
+        Instance::R7x8 => {
+            (SARSOP_7_8, "its 300 s policy on the solver's own RockSample_7_8.pomdpx, 10,000 simulations")
+        }
+        // Bounds 17.9245 and 17.9249 when it stopped at its target precision (0.44 s).
+        Instance::R4x4 => (17.90, "its converged policy on this crate's model, 10,000 simulations"),
+        // Bounds 19.2369 and 20.4191 after 120 s.
+        Instance::R5x5 => (19.15, "its 120 s policy on this crate's model, 10,000 simulations"),
+    }
+}
+
+/// The reference values of an instance: SARSOP's measured value ([`sarsop`]) and the QMDP
+/// upper bound `V_QMDP(b₀)` at the start belief, computed by `rock_sample::Qmdp` (value
+/// iteration to the exact fixed point; well under a second on (7,8)).
+pub fn references(instance: Instance) -> Vec<ReferenceValue> {
+    let qmdp = Qmdp::solve(&instance.model(), 0.0, 10_000);
+    let (sarsop, source) = sarsop(instance);
+    vec![
+        ReferenceValue { label: "SARSOP".into(), level: sarsop, source: source.into() },
+        ReferenceValue {
+            label: "QMDP bound".into(),
+            level: qmdp.start_bound(),
+            source: "V_QMDP(b₀), computed by rock_sample::Qmdp".into(),
+        },
+    ]
+}
+
+/// RockSample(n, k) (crate `rock-sample`): measured by the discounted return, against SARSOP's
+/// value and the QMDP bound on the runs' instance.
+#[derive(Debug)]
+pub struct RockSampleDomain;
+
+/// The RockSample domain, as its agents' entries name it.
+pub static ROCKSAMPLE: RockSampleDomain = RockSampleDomain;
+
+fn instance_of(config: &serde_json::Value) -> Result<Instance> {
+    let i = config.get("instance").context("the config names no RockSample instance")?;
+    serde_json::from_value(i.clone()).context("the config's RockSample instance")
+}
+
+impl Domain for RockSampleDomain {
+    fn name(&self) -> &'static str {
+        "rocksample"
+    }
+    fn about(&self) -> &'static str {
+        "RockSample(n, k) (Smith and Simmons, 2004); measured by the discounted return against SARSOP and QMDP"
+    }
+    fn measure(&self) -> Measure {
+        Measure::DiscountedReturn
+    }
+    fn recipes(&self) -> &'static str {
+        "rocksample"
+    }
+    fn figure(&self) -> &'static str {
+        "rocksample"
+    }
+    fn problem(&self, config: &serde_json::Value) -> Result<String> {
+        Ok(instance_of(config)?.title())
+    }
+    fn references(&self, config: &serde_json::Value) -> Result<Vec<ReferenceValue>> {
+        Ok(references(instance_of(config)?))
     }
 }
 
@@ -390,11 +475,7 @@ impl AgentConfig for RockDaggerConfig {
     }
 }
 
-fn factory(
-    instance: Instance,
-    form: RockBeliefForm,
-    shaping: Shaping,
-) -> EnvFactory<RockRunEnv> {
+fn factory(instance: Instance, form: RockBeliefForm, shaping: Shaping) -> EnvFactory<RockRunEnv> {
     let model = instance.model();
     Box::new(move || RockRunEnv::new(model.clone(), form, shaping))
 }
@@ -451,11 +532,7 @@ impl LoadedRockExpert {
     }
 }
 
-fn dagger(
-    c: &RockDaggerConfig,
-    seed: u64,
-    run: Option<ExpertRun<'_>>,
-) -> Result<Box<dyn Trainer>> {
+fn dagger(c: &RockDaggerConfig, seed: u64, run: Option<ExpertRun<'_>>) -> Result<Box<dyn Trainer>> {
     let run = run.context("DAgger imitates an expert run: pass --expert RUN_DIR")?;
     let e = LoadedRockExpert::load(run)?;
     ensure!(
@@ -479,18 +556,18 @@ fn dagger(
 // RockSample's (its own figure and table, never Fig. 2), and `experiments eval RUN --greedy`
 // evaluates them. Their claims are targets of ours (against SARSOP and QMDP), not the paper's.
 
-const ROCKSAMPLE: PolicySpec =
+const OTHER_DOMAIN: PolicySpec =
     PolicySpec::OtherDomain { domain: "RockSample", eval: "experiments eval RUN --greedy" };
 
 /// `rocksample-pomdp-expert`: A3C on the exact belief.
 pub static POMDP_EXPERT: Entry<RockPomdpExpertConfig> = Entry {
     name: "rocksample-pomdp-expert",
     about: "RockSample: A3C actor-critic on the exact belief (the POMDP expert)",
-    domain: Domain::RockSample,
+    domain: &ROCKSAMPLE,
     expert: None,
     defaults: RockPomdpExpertConfig::default,
     build: pomdp_expert,
-    policy: |_| ROCKSAMPLE,
+    policy: |_| OTHER_DOMAIN,
     rows: &[Row {
         name: "rocksample-pomdp-expert",
         full_history: false,
@@ -502,11 +579,11 @@ pub static POMDP_EXPERT: Entry<RockPomdpExpertConfig> = Entry {
 pub static MDP_EXPERT: Entry<RockMdpExpertConfig> = Entry {
     name: "rocksample-mdp-expert",
     about: "RockSample: A3C actor-critic on the full state (the MDP expert)",
-    domain: Domain::RockSample,
+    domain: &ROCKSAMPLE,
     expert: None,
     defaults: RockMdpExpertConfig::default,
     build: mdp_expert,
-    policy: |_| ROCKSAMPLE,
+    policy: |_| OTHER_DOMAIN,
     rows: &[Row {
         name: "rocksample-mdp-expert",
         full_history: false,
@@ -518,11 +595,11 @@ pub static MDP_EXPERT: Entry<RockMdpExpertConfig> = Entry {
 pub static DAGGER_POMDP: Entry<RockDaggerConfig> = Entry {
     name: "rocksample-dagger-pomdp",
     about: "RockSample: DAgger, LSTM on histories imitating the belief expert (--expert a rocksample-pomdp-expert run)",
-    domain: Domain::RockSample,
+    domain: &ROCKSAMPLE,
     expert: Some(&POMDP_EXPERT),
     defaults: RockDaggerConfig::default,
     build: dagger,
-    policy: |_| ROCKSAMPLE,
+    policy: |_| OTHER_DOMAIN,
     rows: &[
         Row {
             name: "rocksample-dagger-pomdp",
@@ -541,11 +618,11 @@ pub static DAGGER_POMDP: Entry<RockDaggerConfig> = Entry {
 pub static DAGGER_MDP: Entry<RockDaggerConfig> = Entry {
     name: "rocksample-dagger-mdp",
     about: "RockSample: DAgger, LSTM on histories imitating the full-state expert (--expert a rocksample-mdp-expert run)",
-    domain: Domain::RockSample,
+    domain: &ROCKSAMPLE,
     expert: Some(&MDP_EXPERT),
     defaults: RockDaggerConfig::default,
     build: dagger,
-    policy: |_| ROCKSAMPLE,
+    policy: |_| OTHER_DOMAIN,
     rows: &[
         Row {
             name: "rocksample-dagger-mdp",
@@ -625,6 +702,28 @@ mod tests {
         // The shaped step rewards are a tenth of the problem's (an illegal action's, −10 × 0.1
         // against −100), so their sum differs wherever it is not 0.
         assert!(e.mean_return == 0.0 || e.mean_return != want.mean_return, "{e:?} {want:?}");
+    }
+
+    #[test]
+    fn the_references_are_computed_and_each_instance_has_its_own_sarsop_value() {
+        let level = |i, label: &str| references(i).into_iter().find(|r| r.label == label).unwrap().level;
+        // docs/results/rocksample.md: V_QMDP(b0) = 27.70 on RockSample(7,8).
+        assert!((level(Instance::R7x8, "QMDP bound") - 27.70).abs() < 0.01);
+        assert_eq!(level(Instance::R7x8, "SARSOP"), 21.40);
+        assert!((level(Instance::R4x4, "QMDP bound") - 22.4101).abs() < 1e-3);
+        assert_eq!(level(Instance::R4x4, "SARSOP"), 17.90);
+        assert_eq!(level(Instance::R5x5, "SARSOP"), 19.15);
+        // A policy's value never exceeds the QMDP upper bound.
+        for i in [Instance::R4x4, Instance::R5x5, Instance::R7x8] {
+            assert!(level(i, "SARSOP") < level(i, "QMDP bound"), "{i:?}");
+        }
+        // The domain reads the instance from a run's config.
+        let config =
+            serde_json::to_value(RockDaggerConfig { instance: Instance::R4x4, ..Default::default() });
+        let config = config.unwrap();
+        assert_eq!(ROCKSAMPLE.problem(&config).unwrap(), "RockSample(4,4)");
+        assert_eq!(ROCKSAMPLE.references(&config).unwrap(), references(Instance::R4x4));
+        assert!(ROCKSAMPLE.problem(&serde_json::json!({})).is_err());
     }
 
     #[test]

@@ -447,7 +447,7 @@ impl Session<'_> {
 fn execute(run: &RunDir, agent: &dyn Agent, resolved: &Resolved, seed: u64, ready: Ready) -> Result<()> {
     let cfg = &resolved.run;
     let Ready { mut trainer, restored, wall_before } = ready;
-    let discounted = agent.domain().records_discounted_return();
+    let discounted = agent.domain().measure() == crate::contract::Measure::DiscountedReturn;
     let mut names = trainer.metric_names();
     if discounted {
         names.push(DISCOUNTED_RETURN.to_string());

@@ -12,9 +12,10 @@ use std::process::Command;
 
 use agents::history::HistoryLen;
 use agents::trainer::{eval_action_rng, eval_episode_seed};
-use experiments::contract::{Domain, PolicySpec};
+use experiments::contract::PolicySpec;
 use experiments::experts::LoadedExpert;
 use experiments::features::ExpertInput;
+use experiments::finger::FINGER;
 use experiments::policy::{self, ActMode};
 use experiments::registry;
 use experiments::run::RunDir;
@@ -53,7 +54,7 @@ fn a_tiny_run_of_every_row_loads_back_through_its_policy_loader() {
     let _ = std::fs::remove_dir_all(&root);
     std::fs::create_dir_all(&root).unwrap();
     // Run order: every expert is trained before the agents that imitate it.
-    for (agent, row) in registry::rows_of(Domain::Finger) {
+    for (agent, row) in registry::rows_of(&FINGER) {
         let config = tiny(row.name);
         assert!(config.is_file(), "{} has no tiny config {}", row.name, config.display());
         let dir = root.join(row.name);
