@@ -45,8 +45,8 @@ pub struct CheckShardsArgs {
 /// The part of `results.json` a reader relies on (`experiments::results::Results`).
 #[derive(Deserialize, Debug)]
 struct Results {
-    /// Absent from tables written before every domain had one: Finger's.
-    #[serde(default = "finger")]
+    /// Absent from tables written before every domain had one: the default domain's.
+    #[serde(default = "default_domain")]
     domain: String,
     #[serde(default)]
     measure: Option<String>,
@@ -56,8 +56,8 @@ struct Results {
     incomplete: Vec<String>,
 }
 
-fn finger() -> String {
-    "finger".to_string()
+fn default_domain() -> String {
+    reproduce::DEFAULT_DOMAIN.to_string()
 }
 
 #[derive(Deserialize, Debug)]
@@ -246,8 +246,8 @@ pub fn check_results_dir(dir: &Path) -> Result<String> {
         results.agents.len(),
         results.references.len()
     );
-    // Fig. 4 is drawn where the domain has the Finger POMDP expert's row.
-    if rows.iter().any(|r| r == "pomdp-expert") {
+    // Fig. 4 is drawn for a domain that has it (Finger's).
+    if domain.belief_figure_expert.is_some() {
         let (w4, h4) = check_png(&dir.join("fig4.png"))?;
         check_svg(&dir.join("fig4.svg"), &["right bump", "left bump"])?;
         serde_json::from_str::<serde_json::Value>(&std::fs::read_to_string(dir.join("fig4.json"))?)
@@ -399,7 +399,7 @@ pub fn check_shards(args: &CheckShardsArgs) -> Result<()> {
     reproduce::merge(&MergeArgs {
         dirs: vec![work.join("shard1"), work.join("shard2")],
         out: merged.clone(),
-        domain: "finger".to_string(),
+        domain: reproduce::DEFAULT_DOMAIN.to_string(),
     })?;
     check_results_dir(&merged)?;
     let n = compare_outputs(&whole, &merged)?;

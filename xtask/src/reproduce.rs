@@ -58,6 +58,8 @@ pub struct Domain {
     pub model_files: bool,
     /// The stem of its figure's files.
     pub figure: String,
+    /// The row whose seed-0 run Fig. 4 draws, for a domain with that figure (Finger's).
+    pub belief_figure_expert: Option<String>,
 }
 
 /// A domain and its rows, from `experiments agents --json --domain D`.
@@ -147,7 +149,7 @@ pub struct ReproduceArgs {
     pub(crate) configs: Option<PathBuf>,
     /// The domain whose rows to run: `finger` (Fig. 2), `rocksample` or `pomdp` (with
     /// `--files`), each with its own figure and table (output default results/<config set>).
-    #[arg(long, default_value = "finger")]
+    #[arg(long, default_value = DEFAULT_DOMAIN)]
     pub(crate) domain: String,
     /// The model files of a domain of files (`--domain pomdp`), comma-separated: one sweep,
     /// figure and table per file, in `<out>/<file stem>`.
@@ -164,7 +166,7 @@ pub struct MergeArgs {
     #[arg(long)]
     pub(crate) out: PathBuf,
     /// The domain of the shards' runs.
-    #[arg(long, default_value = "finger")]
+    #[arg(long, default_value = DEFAULT_DOMAIN)]
     pub(crate) domain: String,
 }
 
@@ -181,7 +183,7 @@ impl ReproduceArgs {
             agents: Vec::new(),
             no_figures: false,
             configs: Some(configs),
-            domain: "finger".to_string(),
+            domain: DEFAULT_DOMAIN.to_string(),
             files: Vec::new(),
         }
     }
@@ -558,9 +560,10 @@ fn build_figures(exe: &Path, out: &Path, preamble: &str, domain: &Domain) -> Res
     Ok(())
 }
 
-/// Fig. 4 from the seed-0 POMDP expert, when that run is in the list and complete.
-fn build_fig4(exe: &Path, out: &Path) -> Result<()> {
-    let expert = out.join("runs").join("pomdp-expert__seed0");
+/// Fig. 4 from the seed-0 run of the row `expert` (the POMDP expert), when that run is in the
+/// list and complete.
+fn build_fig4(exe: &Path, out: &Path, expert: &str) -> Result<()> {
+    let expert = out.join("runs").join(format!("{expert}__seed0"));
     if !is_complete(&expert) {
         println!("no complete {}: Fig. 4 skipped", expert.display());
         return Ok(());
@@ -577,20 +580,18 @@ fn build_fig4(exe: &Path, out: &Path) -> Result<()> {
     Ok(())
 }
 
-/// The figures of a domain's sweep: its figure and table, and Fig. 4 where the sweep has the
-/// Finger POMDP expert's runs (the belief it draws is Finger's).
-fn build_domain_figures(
-    exe: &Path,
-    out: &Path,
-    preamble: &str,
-    (domain, rows): (&Domain, &[Row]),
-) -> Result<()> {
+/// The figures of a domain's sweep: its figure and table, and Fig. 4 for a domain that has it
+/// (Finger's, from its POMDP expert).
+fn build_domain_figures(exe: &Path, out: &Path, preamble: &str, domain: &Domain) -> Result<()> {
     build_figures(exe, out, preamble, domain)?;
-    if rows.iter().any(|r| r.row == FIG4_EXPERT) { build_fig4(exe, out) } else { Ok(()) }
+    match &domain.belief_figure_expert {
+        Some(expert) => build_fig4(exe, out, expert),
+        None => Ok(()),
+    }
 }
 
-/// The row whose seed-0 run Fig. 4 draws.
-const FIG4_EXPERT: &str = "pomdp-expert";
+/// The domain `reproduce-figures` and `merge-results` run without `--domain`.
+pub(crate) const DEFAULT_DOMAIN: &str = "finger";
 
 pub fn run(args: &ReproduceArgs) -> Result<()> {
     let started = Instant::now();
@@ -643,13 +644,17 @@ pub fn run(args: &ReproduceArgs) -> Result<()> {
         for (out, model) in &sweeps {
             let preamble = format!(
                 "Built by `cargo xtask reproduce-figures{}{}{}` ({} seeds, {jobs} threads) with an `experiments` binary built from commit `{commit}`; this invocation took {:.0} s of wall time (runs already complete were reused).",
-                if args.domain == "finger" { String::new() } else { format!(" --domain {}", args.domain) },
+                if args.domain == DEFAULT_DOMAIN {
+                    String::new()
+                } else {
+                    format!(" --domain {}", args.domain)
+                },
                 model.as_ref().map_or(String::new(), |m| format!(" --files {}", m.display())),
                 if args.quick { " --quick" } else { "" },
                 args.seeds.unwrap_or(if args.quick { 2 } else { 3 }),
                 started.elapsed().as_secs_f64()
             );
-            build_domain_figures(&exe, out, &preamble, (&domain, &rows))?;
+            build_domain_figures(&exe, out, &preamble, &domain)?;
             println!("figures and tables in {}", out.display());
         }
     }
@@ -770,13 +775,13 @@ pub fn merge(args: &MergeArgs) -> Result<()> {
     let n_copied = gather(&args.dirs, &args.out)?;
     println!("copied {n_copied} runs into {}", args.out.join("runs").display());
     let exe = build_experiments()?;
-    let (domain, rows) = domain_of(&exe, &args.domain)?;
+    let (domain, _) = domain_of(&exe, &args.domain)?;
     let sources: Vec<String> = args.dirs.iter().map(|d| format!("`{}`", d.display())).collect();
     build_domain_figures(
         &exe,
         &args.out,
         &format!("Merged by `cargo xtask merge-results` from {}.", sources.join(", ")),
-        (&domain, &rows),
+        &domain,
     )
 }
 

@@ -107,6 +107,13 @@ pub fn pomdp_expert(domain: &dyn Domain) -> Option<&'static dyn Agent> {
     agents_of(domain).find(|a| is_expert(*a))
 }
 
+/// The expert whose belief Fig. 4 draws for `domain`: its POMDP expert, where that expert's
+/// policy reads the belief a Finger policy tracks (`PolicyKind::Belief`; other domains'
+/// beliefs have no such figure).
+pub fn belief_figure_expert(domain: &dyn Domain) -> Option<&'static dyn Agent> {
+    pomdp_expert(domain).filter(|a| a.policy_kind() == crate::contract::PolicyKind::Belief)
+}
+
 /// The table as `experiments agents --json [--domain D]` prints it: every agent (name, about,
 /// domain, expert, rows) and every row in run order with the agent that trains it and the
 /// expert run it needs first (`cargo xtask reproduce-figures --domain D` schedules these);
@@ -152,6 +159,7 @@ pub fn listing(domain: Option<&dyn Domain>) -> serde_json::Value {
                 "quick_recipes": d.quick_recipes(),
                 "model_files": d.model_files(),
                 "figure": d.figure(),
+                "belief_figure_expert": belief_figure_expert(*d).map(|a| a.name()),
             })
         })
         .collect();
@@ -348,6 +356,9 @@ mod tests {
             assert_eq!(l["domains"].as_array().unwrap().len(), 1, "{d}");
             assert_eq!(l["domains"][0]["name"], d);
             assert_eq!(l["domains"][0]["recipes"], domain.recipes());
+            // Fig. 4 is Finger's: the belief of its POMDP expert.
+            let fig4 = l["domains"][0]["belief_figure_expert"].as_str();
+            assert_eq!(fig4, (domain == f).then_some(experts::POMDP_EXPERT.name), "{d}");
             // The legend places are 0..n, the order of `legend`.
             let mut places: Vec<u64> =
                 l["rows"].as_array().unwrap().iter().map(|r| r["legend"].as_u64().unwrap()).collect();
