@@ -15,6 +15,7 @@ from gymnasium.vector.utils import batch_space
 
 from . import _native
 from .errors import InvalidActionError, ShapeError
+from .vector import reset_seeds
 
 DEFAULT_HORIZON = 200
 
@@ -195,28 +196,8 @@ class PomdpFileVectorEnv(VectorEnv):
     def reset(
         self, *, seed: int | Sequence[int | None] | None = None, options: dict[str, Any] | None = None
     ) -> tuple[Any, dict[str, Any]]:
-        if isinstance(seed, (int, np.integer)) or seed is None:
-            super().reset(seed=None if seed is None else int(seed))
-        else:
-            super().reset(seed=None)
-        if options:
-            raise ValueError(f"unknown reset options {sorted(options)}: the vector env takes none")
-        n = self.num_envs
-        if seed is None:
-            if self._seeded:
-                seeds: list[int | None] = [None] * n
-            else:
-                root = int(self.np_random.integers(0, 2**63))
-                seeds = [root + i for i in range(n)]
-        elif isinstance(seed, (int, np.integer)):
-            seeds = [int(seed) + i for i in range(n)]
-        else:
-            seeds = list(seed)
-            if len(seeds) != n:
-                raise ShapeError(f"{len(seeds)} seeds for {n} environments")
-        for i, s in enumerate(seeds):
+        for i, s in enumerate(reset_seeds(self, seed, options)):
             self._batch.reset(i, s, *self._outputs())
-        self._seeded = True
         return self._observation(), self._info()
 
     def step(self, actions: Any) -> tuple[Any, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:

@@ -14,6 +14,38 @@ from .env import GRID, N_LEGAL_PAIRS, check_belief_layout, observation_spaces
 from .errors import InvalidActionError, ShapeError
 
 
+
+def reset_seeds(
+    env: VectorEnv, seed: int | Sequence[int | None] | None, options: dict[str, Any] | None
+) -> list[int | None]:
+    """The seed of each sub-environment for ``env.reset(seed=seed)``, the rule both vector envs
+    follow: an integer ``s`` seeds environment ``i`` with ``s + i``; a sequence gives one seed
+    (or ``None``) per environment; ``None`` continues each environment's stream, or, on the
+    first reset of an environment never seeded, draws a root from fresh entropy. Reseeds
+    ``env.np_random`` as Gymnasium's ``VectorEnv.reset`` does, refuses options, and marks
+    ``env`` as seeded (its ``_seeded`` flag)."""
+    if isinstance(seed, (int, np.integer)) or seed is None:
+        VectorEnv.reset(env, seed=None if seed is None else int(seed))
+    else:
+        VectorEnv.reset(env, seed=None)
+    if options:
+        raise ValueError(f"unknown reset options {sorted(options)}: the vector env takes none")
+    n = env.num_envs
+    if seed is None:
+        if env._seeded:
+            seeds: list[int | None] = [None] * n
+        else:
+            root = int(env.np_random.integers(0, 2**63))
+            seeds = [root + i for i in range(n)]
+    elif isinstance(seed, (int, np.integer)):
+        seeds = [int(seed) + i for i in range(n)]
+    else:
+        seeds = list(seed)
+        if len(seeds) != n:
+            raise ShapeError(f"{len(seeds)} seeds for {n} environments")
+    env._seeded = True
+    return seeds
+
 class FingerPOMDPVectorEnv(VectorEnv):
     """``num_envs`` Finger episodes, each with its exact belief, stepped by one Rust call.
 
@@ -86,28 +118,8 @@ class FingerPOMDPVectorEnv(VectorEnv):
     def reset(
         self, *, seed: int | Sequence[int | None] | None = None, options: dict[str, Any] | None = None
     ) -> tuple[Any, dict[str, Any]]:
-        if isinstance(seed, (int, np.integer)) or seed is None:
-            super().reset(seed=None if seed is None else int(seed))
-        else:
-            super().reset(seed=None)
-        if options:
-            raise ValueError(f"unknown reset options {sorted(options)}: the vector env takes none")
-        n = self.num_envs
-        if seed is None:
-            if self._seeded:
-                seeds: list[int | None] = [None] * n
-            else:
-                root = int(self.np_random.integers(0, 2**63))
-                seeds = [root + i for i in range(n)]
-        elif isinstance(seed, (int, np.integer)):
-            seeds = [int(seed) + i for i in range(n)]
-        else:
-            seeds = list(seed)
-            if len(seeds) != n:
-                raise ShapeError(f"{len(seeds)} seeds for {n} environments")
-        for i, s in enumerate(seeds):
+        for i, s in enumerate(reset_seeds(self, seed, options)):
             self._batch.reset(i, s, None, *self._outputs())
-        self._seeded = True
         return self._observation(), self._info()
 
     def step(self, actions: Any) -> tuple[Any, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
