@@ -487,8 +487,37 @@ impl Domain for PomdpFiles {
         Ok(file.file_name().map_or_else(|| file.display().to_string(), |n| n.to_string_lossy().into_owned()))
     }
     fn references(&self, config: &serde_json::Value) -> Result<Vec<ReferenceValue>> {
-        read_references(Path::new(file_of(config)?))
+        let mut refs = read_references(Path::new(file_of(config)?))?;
+        refs.extend(qmdp_reference(config));
+        Ok(refs)
     }
+}
+
+/// Episodes of the QMDP row of a file's table.
+pub const QMDP_EPISODES: u64 = 1000;
+
+/// The QMDP policy's mean discounted return on the file a run's config names, over
+/// [`QMDP_EPISODES`] episodes of the run's horizon in our simulator (seeds 0, 1, ...): the
+/// baseline every file gets without a solver. `None`, with a warning, when the file is no
+/// longer where the run read it, or differs from it (runs moved to another machine).
+fn qmdp_reference(config: &serde_json::Value) -> Option<ReferenceValue> {
+    let read = || -> Result<ReferenceValue> {
+        let pomdp: PomdpFileConfig = serde_json::from_value(config.get("pomdp").cloned().unwrap_or_default())
+            .context("the config's pomdp section")?;
+        let model = pomdp.load()?;
+        let qmdp = pomdp_env::Qmdp::solve(&model, 1e-9, 100_000);
+        let returns = pomdp_env::qmdp_returns(&model, &qmdp, pomdp.horizon, QMDP_EPISODES, 0)?;
+        Ok(ReferenceValue {
+            label: "QMDP policy".into(),
+            level: returns.iter().sum::<f64>() / returns.len().max(1) as f64,
+            source: format!(
+                "the QMDP policy on the exact belief in our simulator, {QMDP_EPISODES} episodes of {} steps, seeds 0-{} (pomdp_env::qmdp_returns)",
+                pomdp.horizon,
+                QMDP_EPISODES - 1
+            ),
+        })
+    };
+    read().map_err(|e| tracing::warn!("no QMDP row: {e:#}")).ok()
 }
 
 /// The absolute form of `--domain pomdp:FILE`'s file, so that a run directory's config names

@@ -150,6 +150,8 @@ pub struct Results {
     pub measure: Measure,
     /// The values the rows are compared with ([`Domain::references`]).
     pub references: Vec<ReferenceValue>,
+    /// The mean final measure of the domain's POMDP expert, if it has runs here.
+    pub pomdp_expert_mean: Option<f64>,
     /// One row per row of the domain with at least one complete run, in the registry's legend
     /// order ([`registry::legend`]).
     pub agents: Vec<AgentResult>,
@@ -331,6 +333,7 @@ pub fn collect(runs_dir: &Path, domain: &dyn Domain) -> Result<Results> {
         problem,
         measure: domain.measure(),
         references,
+        pomdp_expert_mean: expert_mean,
         agents,
         incomplete,
     })
@@ -421,10 +424,17 @@ fn success_table(results: &Results, s: &mut String) {
     );
 }
 
+/// `x` with at most four decimals and no trailing zeros (`19.61`, `11.6878`).
+fn short(x: f64) -> String {
+    let s = format!("{x:.4}");
+    let s = s.trim_end_matches('0');
+    s.strip_suffix('.').unwrap_or(s).to_string()
+}
+
 /// The table of a domain measured by the discounted return (RockSample's, a `.pomdp` file's).
 fn return_table(results: &Results, s: &mut String) {
     let refs: Vec<String> =
-        results.references.iter().map(|r| format!("{} {} ({})", r.label, r.level, r.source)).collect();
+        results.references.iter().map(|r| format!("{} {} ({})", r.label, short(r.level), r.source)).collect();
     let refs = if refs.is_empty() { "none given".to_string() } else { refs.join("; ") };
     let _ = writeln!(
         s,
@@ -464,6 +474,22 @@ fn return_table(results: &Results, s: &mut String) {
             mode(a.eval_greedy),
             a.paper_claim
         );
+        let _ = writeln!(s, "{row}");
+    }
+    // The references are rows too (the QMDP policy is the classic baseline), in the columns
+    // they have.
+    for r in &results.references {
+        let of = |x: f64| (x != 0.0).then(|| 100.0 * r.level / x);
+        let mut row = format!(
+            "| {} (reference) | {:.3} | – | {} |",
+            r.label,
+            r.level,
+            pct(results.pomdp_expert_mean.and_then(of))
+        );
+        for other in &results.references {
+            let _ = write!(row, " {} |", pct(of(other.level)));
+        }
+        let _ = write!(row, " – | – | – | – | – | {} |", r.source);
         let _ = writeln!(s, "{row}");
     }
     let _ = writeln!(
@@ -790,6 +816,8 @@ mod tests {
             md.contains("| `file-dagger-pomdp` | 0.450 ± 0.000 | 0.450 | 90.0% | 90.0% | 450.0% |"),
             "{md}"
         );
+        // The references are rows of their own, measured against the expert and each other.
+        assert!(md.contains("| QMDP policy (reference) | 0.100 | – | 20.0% | 20.0% | 100.0% |"), "{md}");
         assert!(out.join("pomdp.png").is_file());
         let svg = std::fs::read_to_string(out.join("pomdp.svg")).unwrap();
         assert!(svg.contains("discounted return") && svg.contains("SARSOP 0.50"), "no axis or reference");

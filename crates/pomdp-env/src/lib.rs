@@ -7,6 +7,7 @@
 //! - [`PomdpEnv`]: one episode at a time. The start state is drawn from the file's `start:`,
 //!   each step draws `s' ~ T(· | s, a)` and `o ~ O(· | s', a)`, and the exact belief
 //!   ([`belief::TabularFilter`]) follows the actions and observations the agent saw.
+//! - [`Qmdp`] and [`qmdp_returns`]: the QMDP baseline on the model, played in [`PomdpEnv`].
 //!
 //! What an episode is, since the format has no terminal states and no horizon:
 //! - the reward of a step is the expected `R(s, a) = Σ_{s', o} T(s' | s, a) O(o | s', a)
@@ -41,6 +42,10 @@
 //! ```
 
 use std::sync::Arc;
+
+mod qmdp;
+
+pub use qmdp::{Qmdp, qmdp_returns};
 
 use belief::{ParseError, PomdpFile, TabularError, TabularFilter, TabularPomdp, Values, parse_pomdp};
 use rand_pcg::Pcg64;
