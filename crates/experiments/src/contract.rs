@@ -186,6 +186,11 @@ pub trait Domain: Sync {
     /// The problem a run with this resolved config played, as the figure and the table name
     /// it (`Finger`, `RockSample(7,8)`, `hallway2.pomdp`); one table holds one problem.
     fn problem(&self, config: &serde_json::Value) -> Result<String>;
+    /// What makes two runs' problems the same: by default their names; a domain whose
+    /// problems can share a name (two model files called `maze.pomdp`) says more.
+    fn problem_key(&self, config: &serde_json::Value) -> Result<String> {
+        self.problem(config)
+    }
     /// The values runs of this problem are compared with (a run's resolved config names it).
     fn references(&self, config: &serde_json::Value) -> Result<Vec<ReferenceValue>>;
     /// Whether the figure draws the experts' final levels as reference lines (Fig. 2's dashed

@@ -486,6 +486,11 @@ impl Domain for PomdpFiles {
         let file = Path::new(file_of(config)?);
         Ok(file.file_name().map_or_else(|| file.display().to_string(), |n| n.to_string_lossy().into_owned()))
     }
+    fn problem_key(&self, config: &serde_json::Value) -> Result<String> {
+        // The file's contents: its name and the hash its runs recorded.
+        let fnv = config.get("pomdp").and_then(|p| p.get("file_fnv")).and_then(|f| f.as_str()).unwrap_or("");
+        Ok(format!("{} (FNV-1a {fnv})", self.problem(config)?))
+    }
     fn references(&self, config: &serde_json::Value) -> Result<Vec<ReferenceValue>> {
         let mut refs = read_references(Path::new(file_of(config)?))?;
         refs.extend(qmdp_reference(config));

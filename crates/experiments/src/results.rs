@@ -230,17 +230,17 @@ fn load_domain(runs_dir: &Path, domain: &dyn Domain) -> Result<(Loaded, String)>
     by_row.retain(|row, _| registry::row(row).is_some_and(|(a, _)| a.domain() == domain));
     let mut problems = BTreeMap::new();
     for r in by_row.values().flatten() {
-        let p = domain.problem(&r.config).with_context(|| r.dir.display().to_string())?;
-        problems.entry(p).or_insert_with(|| r.dir.display().to_string());
+        let key = domain.problem_key(&r.config).with_context(|| r.dir.display().to_string())?;
+        problems.entry(key).or_insert_with(|| (r.dir.display().to_string(), r.config.clone()));
     }
     let mut it = problems.into_iter();
-    let Some((problem, _)) = it.next() else {
+    let Some((key, (_, config))) = it.next() else {
         bail!("{} holds no complete run of a {} row", runs_dir.display(), domain.name())
     };
-    if let Some((other, dir)) = it.next() {
-        bail!("the runs played two problems, {problem} and {other} ({dir}): one table, one problem");
+    if let Some((other, (dir, _))) = it.next() {
+        bail!("the runs played two problems, {key} and {other} ({dir}): one table, one problem");
     }
-    Ok(((by_row, incomplete), problem))
+    Ok(((by_row, incomplete), domain.problem(&config)?))
 }
 
 /// The final value of `domain`'s measure in a run (its manifest's final evaluation).
@@ -828,6 +828,12 @@ mod tests {
         fake_run_with(&runs, "file-dagger-mdp", 0, 0.0, &config, Some(0.2));
         let err = format!("{:#}", collect(&runs, &POMDP_FILES).unwrap_err());
         assert!(err.contains("two problems"), "{err}");
+        std::fs::remove_dir_all(runs.join("file-dagger-mdp__seed0")).unwrap();
+        // So are runs of two files of one name whose contents differ (their recorded hashes).
+        let config = serde_json::json!({"pomdp": {"file": model.display().to_string(), "file_fnv": "00ff"}});
+        fake_run_with(&runs, "file-dagger-mdp", 0, 0.0, &config, Some(0.2));
+        let err = format!("{:#}", collect(&runs, &POMDP_FILES).unwrap_err());
+        assert!(err.contains("two problems") && err.contains("00ff"), "{err}");
         // A domain with no run of its rows has no table.
         let err = format!("{:#}", collect(&runs, &ROCKSAMPLE).unwrap_err());
         assert!(err.contains("no complete run"), "{err}");
