@@ -152,7 +152,8 @@ pub struct ReproduceArgs {
     #[arg(long, default_value = DEFAULT_DOMAIN)]
     pub(crate) domain: String,
     /// The model files of a domain of files (`--domain pomdp`), comma-separated: one sweep,
-    /// figure and table per file, in `<out>/<file stem>`.
+    /// figure and table per file, in `<out>/<file stem>`; a row's config is
+    /// `<configs>/<file stem>/<row>.json` where the file has its own.
     #[arg(long, value_delimiter = ',')]
     pub(crate) files: Vec<PathBuf>,
 }
@@ -332,7 +333,7 @@ fn plan(
             if !wanted.contains(&row) {
                 continue;
             }
-            let config = configs.join(format!("{row}.json"));
+            let config = row_config(&configs, row, model);
             ensure!(config.is_file(), "no config for {row}: {} is missing", config.display());
             let mut spec = RunSpec {
                 row: row.to_string(),
@@ -349,6 +350,17 @@ fn plan(
         }
     }
     Ok(experts_first(specs, rows))
+}
+
+/// The config of `row` in the set `configs`: `<configs>/<row>.json`, or, for a sweep of a
+/// model file whose recipe differs, `<configs>/<file stem>/<row>.json` where that exists.
+fn row_config(configs: &Path, row: &str, model: Option<&Path>) -> PathBuf {
+    let name = format!("{row}.json");
+    model
+        .and_then(|m| m.file_stem())
+        .map(|stem| configs.join(stem).join(&name))
+        .filter(|own| own.is_file())
+        .unwrap_or_else(|| configs.join(name))
 }
 
 /// The config set a sweep of `domain` reads by default: the domain's, or its quick one.
@@ -898,6 +910,22 @@ mod tests {
         assert_eq!(parse_build_info(json).unwrap(), "abc-dirty-0123456789abcdef");
         assert!(parse_build_info(br#"{"sha": "abc"}"#).is_err());
         assert!(parse_build_info(b"experiments 0.1.0").is_err());
+    }
+
+    #[test]
+    fn a_model_file_may_have_its_own_recipe_for_a_row() {
+        let d = std::env::temp_dir().join(format!("xtask-row-config-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&d);
+        std::fs::create_dir_all(d.join("tag")).unwrap();
+        for f in ["a.json", "b.json", "tag/a.json"] {
+            std::fs::write(d.join(f), "{}").unwrap();
+        }
+        let tag = Path::new("/models/tag.pomdp");
+        assert_eq!(row_config(&d, "a", Some(tag)), d.join("tag/a.json"));
+        assert_eq!(row_config(&d, "b", Some(tag)), d.join("b.json"));
+        assert_eq!(row_config(&d, "a", Some(Path::new("/models/maze.pomdp"))), d.join("a.json"));
+        assert_eq!(row_config(&d, "a", None), d.join("a.json"));
+        std::fs::remove_dir_all(&d).unwrap();
     }
 
     #[test]

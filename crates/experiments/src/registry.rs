@@ -214,6 +214,24 @@ mod tests {
                     assert_eq!(crate::results::row_of(agent.name(), &json), row.name, "{}", path.display());
                 }
             }
+            // A model file's own recipes (`<set>/<file stem>/<row>.json`, which `cargo xtask
+            // reproduce-figures --files` prefers) are rows of the domain too, and resolve.
+            for sub in std::fs::read_dir(configs(domain.recipes())).unwrap() {
+                let sub = sub.unwrap().path();
+                if !sub.is_dir() {
+                    continue;
+                }
+                for f in std::fs::read_dir(&sub).unwrap() {
+                    let path = f.unwrap().path();
+                    let stem = path.file_stem().unwrap().to_string_lossy().into_owned();
+                    let (agent, row) = rows_of(domain)
+                        .find(|(_, r)| r.name == stem)
+                        .unwrap_or_else(|| panic!("{} names no row of {domain:?}", path.display()));
+                    let text = std::fs::read_to_string(&path).unwrap();
+                    let json = agent.resolve(Some(&text), &path.display().to_string(), None).unwrap().json;
+                    assert_eq!(crate::results::row_of(agent.name(), &json), row.name, "{}", path.display());
+                }
+            }
         }
     }
 
