@@ -22,7 +22,6 @@ use std::path::Path;
 
 use agents::a3c::{A3c, A3cConfig};
 use agents::actor_critic::ActorCriticConfig;
-use agents::kernels::Backend;
 use agents::trainer::{PrivilegedFeatures, Trainer};
 use agents::{MlpActorCritic, MlpShape, policy};
 use anyhow::{Context, Result, bail};
@@ -35,7 +34,7 @@ use serde::{Deserialize, Serialize};
 use crate::contract::{Agent, AgentConfig, Entry, ExpertRun, PolicySpec, Row, RunConfig};
 use crate::features::{BeliefFeatures, BeliefInput, BeliefScale, ExpertInput, ObsEncoding};
 use crate::finger::FINGER;
-use crate::run::{RunDir, read_checkpoint};
+use crate::run::RunDir;
 
 /// The config of `pomdp-expert`. The defaults are the validated recipe
 /// (`configs/full/pomdp-expert.json`); `configs/ablations/pomdp-expert-authors.json` is the
@@ -231,12 +230,7 @@ impl LoadedExpert {
             bail!("{} holds a {} run, not an expert", dir.display(), manifest.agent);
         };
         let shape = MlpShape { d_in: input.dim(), n_actions: N_ACTIONS, trunk: hidden };
-        // The initial values are overwritten by the checkpoint; any stream will do.
-        let mut rng = rl_core::seed::rng(0, &[]);
-        let mut net = MlpActorCritic::new(&shape, &mut rng, Backend::Auto)?;
-        let ck = read_checkpoint(&run)?;
-        ck.load_params(&format!("{}/shared", agents::a3c::PREFIX), net.net_mut().params_mut())
-            .with_context(|| format!("loading the expert's weights from {}", dir.display()))?;
+        let net = crate::run::load_a3c_net(&run, &shape)?;
         Ok(LoadedExpert { agent: manifest.agent, input, net, features: vec![0.0; input.dim()] })
     }
 

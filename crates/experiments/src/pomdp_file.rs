@@ -21,14 +21,13 @@
 use std::path::Path;
 use std::sync::Arc;
 
+use agents::MlpShape;
 use agents::Trainer;
 use agents::a3c::{A3c, A3cConfig};
 use agents::actor_critic::ActorCriticConfig;
 use agents::dagger::{Dagger, DaggerConfig, MlpExpert};
 use agents::history::HistoryLen;
-use agents::kernels::Backend;
 use agents::trainer::{EnvFactory, Features};
-use agents::{MlpActorCritic, MlpShape};
 use anyhow::{Context, Result, bail, ensure};
 use pomdp_env::{PomdpEnv, PomdpModel, PomdpObs};
 use rl_core::Privileged;
@@ -37,7 +36,7 @@ use serde::{Deserialize, Serialize};
 use crate::contract::{
     Agent, AgentConfig, Domain, Entry, ExpertRun, Measure, PolicySpec, ReferenceValue, Row, RunConfig,
 };
-use crate::run::{self, RunDir, read_checkpoint};
+use crate::run::{self, RunDir};
 
 /// The largest model file read (1 GiB): far above the largest the reader accepts in content
 /// (`belief::MAX_POMDP_ENTRIES` table entries), and a bound on what a bad path can cost.
@@ -317,13 +316,7 @@ fn load_expert(
     );
     let shape =
         MlpShape { d_in: model.n_states(), n_actions: model.n_actions(), trunk: c.a3c.hidden.clone() };
-    // The initial values are overwritten by the checkpoint; any stream will do.
-    let mut rng = rl_core::seed::rng(0, &[]);
-    let mut net = MlpActorCritic::new(&shape, &mut rng, Backend::Auto)?;
-    read_checkpoint(&run)?
-        .load_params(&format!("{}/shared", agents::a3c::PREFIX), net.net_mut().params_mut())
-        .with_context(|| format!("loading the expert's weights from {}", dir.display()))?;
-    Ok(MlpExpert::new(net, features))
+    Ok(MlpExpert::new(run::load_a3c_net(&run, &shape)?, features))
 }
 
 fn dagger(c: &FileDaggerConfig, seed: u64, run: Option<ExpertRun<'_>>) -> Result<Box<dyn Trainer>> {

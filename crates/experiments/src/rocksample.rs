@@ -25,7 +25,6 @@ use agents::a3c::{A3c, A3cConfig};
 use agents::actor_critic::ActorCriticConfig;
 use agents::dagger::{Dagger, DaggerConfig, MlpExpert};
 use agents::history::HistoryLen;
-use agents::kernels::Backend;
 use agents::trainer::{EnvFactory, Features};
 use agents::{MlpActorCritic, MlpShape};
 use anyhow::{Context, Result, bail, ensure};
@@ -36,7 +35,7 @@ use serde::{Deserialize, Serialize};
 use crate::contract::{
     Agent, AgentConfig, Domain, Entry, ExpertRun, Measure, PolicySpec, ReferenceValue, Row, RunConfig,
 };
-use crate::run::{RunDir, read_checkpoint};
+use crate::run::RunDir;
 
 /// A standard instance, by the name its configs use.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -522,12 +521,7 @@ impl LoadedRockExpert {
         let model = instance.model();
         let shape =
             MlpShape { d_in: features.len(&model), n_actions: model.n_actions(), trunk: a3c.hidden.clone() };
-        // The initial values are overwritten by the checkpoint; any stream will do.
-        let mut rng = rl_core::seed::rng(0, &[]);
-        let mut net = MlpActorCritic::new(&shape, &mut rng, Backend::Auto)?;
-        read_checkpoint(&run)?
-            .load_params(&format!("{}/shared", agents::a3c::PREFIX), net.net_mut().params_mut())
-            .with_context(|| format!("loading the expert's weights from {}", dir.display()))?;
+        let net = crate::run::load_a3c_net(&run, &shape)?;
         Ok(LoadedRockExpert { agent, instance, features, net })
     }
 }

@@ -171,6 +171,19 @@ pub fn read_checkpoint(run: &RunDir) -> Result<agents::Checkpoint> {
     agents::Checkpoint::from_bytes(&bytes).with_context(|| format!("reading {}", path.display()))
 }
 
+/// The actor-critic of an A3C expert run (the parameters `a3c/shared` of its latest
+/// checkpoint) in a network of `shape`, which the caller reads from the run's config: what
+/// every domain's DAgger and policy loaders share.
+pub fn load_a3c_net(run: &RunDir, shape: &agents::MlpShape) -> Result<agents::MlpActorCritic> {
+    // The initial values are overwritten by the checkpoint; any stream will do.
+    let mut rng = rl_core::seed::rng(0, &[]);
+    let mut net = agents::MlpActorCritic::new(shape, &mut rng, agents::kernels::Backend::Auto)?;
+    read_checkpoint(run)?
+        .load_params(&format!("{}/shared", agents::a3c::PREFIX), net.net_mut().params_mut())
+        .with_context(|| format!("loading the expert's weights from {}", run.path().display()))?;
+    Ok(net)
+}
+
 /// FNV-1a 64 of some bytes, as 16 hex digits (a cache key, not a security measure).
 pub fn fnv_hex(bytes: &[u8]) -> String {
     let mut h: u64 = 0xcbf2_9ce4_8422_2325;
