@@ -20,6 +20,7 @@
 
 use std::path::Path;
 use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 
 use agents::Trainer;
 use agents::a3c::{A3c, A3cConfig};
@@ -30,8 +31,8 @@ use agents::kernels::Backend;
 use agents::trainer::{EnvFactory, Features};
 use agents::{MlpActorCritic, MlpShape};
 use anyhow::{Context, Result, bail, ensure};
-use pomdp_env::{PomdpEnv, PomdpModel, PomdpObs};
-use rl_core::Privileged;
+use pomdp_env::{PomdpEnv, PomdpEnvError, PomdpModel, PomdpObs};
+use rl_core::{Env, EnvSpec, Privileged, Step};
 use serde::{Deserialize, Serialize};
 
 use crate::contract::{Agent, AgentConfig, Domain, Entry, ExpertRun, PolicySpec, Row, RunConfig};
@@ -116,6 +117,83 @@ impl PomdpFileConfig {
     }
 }
 
+/// How an expert's training rewards differ from the file's. The evaluation measures the
+/// file's own rewards whatever these are ([`expert`] builds its evaluation environments
+/// unshaped); DAgger uses no rewards.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Shaping {
+    /// The factor on every training reward, applied after the floor (1: the file's).
+    pub reward_scale: f32,
+    /// Training rewards below this are raised to it before scaling (`null`: none).
+    pub reward_floor: Option<f32>,
+}
+
+impl Default for Shaping {
+    fn default() -> Self {
+        // Deviation from the Finger recipe (measured on seed 0, 10 M steps, in
+        // docs/results/pomdp-files.md): with the file's rewards the Tag expert never tags
+        // (−20.00). A fresh policy tags in a wrong cell one step in five, at −10, and learns
+        // never to tag before it has caught the opponent; the MDP expert, which sees the
+        // opponent, does the same. With wrong tags at −1, the cost of a move, both learn to
+        // tag, but the belief expert only after 3 M steps (−6.34), while the critic's loss on
+        // returns near −20 fills the clipped gradient; a tenth of every reward as well gives
+        // −5.99 (SARSOP: −6.04), learnt by 0.6 M steps. Hallway2 (rewards 0 and 1) has no
+        // reward below the floor and reads 0.530 at the tenth.
+        Self { reward_scale: 0.1, reward_floor: Some(-1.0) }
+    }
+}
+
+impl Shaping {
+    /// The file's own rewards.
+    pub const NONE: Shaping = Shaping { reward_scale: 1.0, reward_floor: None };
+
+    fn validate(&self) -> Result<()> {
+        ensure!(
+            self.reward_scale.is_finite() && self.reward_scale > 0.0,
+            "shaping.reward_scale must be finite and > 0 (got {})",
+            self.reward_scale
+        );
+        if let Some(floor) = self.reward_floor {
+            ensure!(floor.is_finite(), "shaping.reward_floor must be finite or null (got {floor})");
+        }
+        Ok(())
+    }
+
+    fn apply(&self, reward: f32) -> f32 {
+        self.reward_floor.map_or(reward, |floor| reward.max(floor)) * self.reward_scale
+    }
+}
+
+/// The environment an expert runs on: the file's, its rewards changed by `shaping` where it
+/// is a training environment.
+#[derive(Debug)]
+pub struct FileEnv {
+    env: PomdpEnv,
+    shaping: Option<Shaping>,
+}
+
+impl Env for FileEnv {
+    type Obs = PomdpObs;
+    type Error = PomdpEnvError;
+    fn spec(&self) -> EnvSpec {
+        self.env.spec()
+    }
+    fn reset(&mut self, seed: Option<u64>) -> Result<PomdpObs, PomdpEnvError> {
+        self.env.reset(seed)
+    }
+    fn step(&mut self, action: usize) -> Result<Step<PomdpObs>, PomdpEnvError> {
+        let mut step = self.env.step(action)?;
+        if let Some(shaping) = &self.shaping {
+            step.reward = shaping.apply(step.reward);
+        }
+        Ok(step)
+    }
+    fn discount(&self) -> Option<f64> {
+        self.env.discount()
+    }
+}
+
 /// What an expert reads.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum FileFeatures {
@@ -134,6 +212,15 @@ impl Features<PomdpEnv> for FileFeatures {
             FileFeatures::Belief => env.write_belief(out),
             FileFeatures::State => env.write_privileged(out),
         }
+    }
+}
+
+impl Features<FileEnv> for FileFeatures {
+    fn dim(&self, env: &FileEnv) -> usize {
+        Features::<PomdpEnv>::dim(self, &env.env)
+    }
+    fn write(&self, env: &FileEnv, obs: &PomdpObs, out: &mut [f32]) {
+        Features::<PomdpEnv>::write(self, &env.env, obs, out);
     }
 }
 
@@ -170,13 +257,22 @@ pub struct FileExpertConfig {
     pub run: RunConfig,
     /// The model file and horizon.
     pub pomdp: PomdpFileConfig,
+    /// The training rewards.
+    pub shaping: Shaping,
     /// A3C's hyperparameters (`a3c.gamma` is the file's discount once resolved).
     pub a3c: A3cConfig,
 }
 
 impl Default for FileExpertConfig {
     fn default() -> Self {
-        Self { run: file_run(2_000_000), pomdp: PomdpFileConfig::default(), a3c: file_a3c() }
+        Self {
+            // 10 M steps: on Tag at 2 M the belief expert reads −6.14 (seed 0), at 10 M
+            // −5.99; on Hallway2 0.496 and 0.530 (a tenth of the reward slows its start).
+            run: file_run(10_000_000),
+            pomdp: PomdpFileConfig::default(),
+            shaping: Shaping::default(),
+            a3c: file_a3c(),
+        }
     }
 }
 
@@ -189,6 +285,7 @@ impl AgentConfig for FileExpertConfig {
     }
     fn validate(&self) -> Result<()> {
         self.pomdp.validate()?;
+        self.shaping.validate()?;
         Ok(self.a3c.validate()?)
     }
     fn threads(&self) -> usize {
@@ -290,7 +387,19 @@ fn expert(c: &FileExpertConfig, seed: u64, features: FileFeatures) -> Result<Box
         model.discount()
     );
     let make = c.pomdp.factory(model)?;
-    Ok(Box::new(A3c::new(c.a3c.clone(), c.run.env_steps, seed, make, features)?))
+    // `A3c::new` builds every training environment, and each evaluation builds its own
+    // afterwards: so the environments built before it returns are shaped and the later ones
+    // are not (the test `the_evaluation_measures_the_files_own_rewards` holds A3C to this).
+    let training = Arc::new(AtomicBool::new(true));
+    let shaping = c.shaping.clone();
+    let flag = Arc::clone(&training);
+    let make_file: EnvFactory<FileEnv> = Box::new(move || FileEnv {
+        env: make(),
+        shaping: flag.load(Ordering::SeqCst).then(|| shaping.clone()),
+    });
+    let a3c = A3c::new(c.a3c.clone(), c.run.env_steps, seed, make_file, features)?;
+    training.store(false, Ordering::SeqCst);
+    Ok(Box::new(a3c))
 }
 
 /// Loads the expert of `expert` for DAgger over `model`, the file whose hash is `file_fnv`:
@@ -429,7 +538,6 @@ pub fn model_file_arg(domain: &str) -> Result<String> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use rl_core::Env;
 
     fn tiger_text() -> String {
         let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("../pomdp-classics/models/tiger.pomdp");
@@ -503,6 +611,43 @@ mod tests {
         FileFeatures::State.write(&env, &obs, &mut x);
         assert_eq!(x[env.state()], 1.0);
         assert_eq!(x.iter().sum::<f32>(), 1.0);
+    }
+
+    #[test]
+    fn shaping_floors_then_scales_the_training_rewards() {
+        let s = Shaping { reward_scale: 0.1, reward_floor: Some(-1.0) };
+        for (r, shaped) in [(-10.0, -0.1), (-1.0, -0.1), (0.0, 0.0), (10.0, 1.0)] {
+            assert!((s.apply(r) - shaped).abs() < 1e-6, "{r}: {}", s.apply(r));
+        }
+        assert_eq!(Shaping::NONE.apply(-100.0), -100.0);
+        assert!(Shaping { reward_scale: 0.0, reward_floor: None }.validate().is_err());
+        assert!(Shaping { reward_scale: 1.0, reward_floor: Some(f32::NAN) }.validate().is_err());
+    }
+
+    #[test]
+    fn the_evaluation_measures_the_files_own_rewards() {
+        // Two fresh experts of one seed have the same network, so their evaluations agree
+        // exactly unless the shaped one evaluated on its shaped rewards.
+        let dir = tmp("shaped-eval");
+        let file = tiger_file(&dir, &tiger_text());
+        let eval = |shaping: Shaping| {
+            let mut c = FileExpertConfig {
+                run: file_run(2_000),
+                shaping,
+                a3c: A3cConfig { workers: 1, envs_per_worker: 2, hidden: vec![8], ..file_a3c() },
+                ..Default::default()
+            };
+            c.pomdp.horizon = 20;
+            c.set_model_file(&file).unwrap();
+            c.bind_files().unwrap();
+            let mut t = expert(&c, 1, FileFeatures::Belief).unwrap();
+            t.evaluate(16, 2, false).unwrap().mean_discounted_return.unwrap()
+        };
+        let own = eval(Shaping::NONE);
+        assert_eq!(own, eval(Shaping { reward_scale: 0.01, reward_floor: Some(-1.0) }));
+        // Tiger's listening alone costs 1 a step, so a return near 0 would be a shaped one.
+        assert!(own < -5.0, "{own}");
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]
