@@ -321,13 +321,18 @@ pub struct FileDaggerConfig {
 impl Default for FileDaggerConfig {
     fn default() -> Self {
         // The RockSample recipe (greedy rollouts, the learning rate decayed to a tenth over the
-        // budget), which carried over from Finger unchanged.
+        // budget), which carried over from Finger unchanged, but for the two fields below.
         Self {
             run: file_run(50_000),
             pomdp: PomdpFileConfig::default(),
             dagger: DaggerConfig {
                 epochs_per_iter: 4.0,
-                max_updates_per_iter: 200,
+                // Deviation from the RockSample recipe (200 updates at 1e-3): on Hallway2 the
+                // learner fit the expert's labels to 81 % and read 0.360 from a 0.530 expert
+                // (seed 0); with 500 updates at 3e-3 it fits 94 % and reads 0.479, and 1,000
+                // at 1e-3 read 0.452 at two and a half times the cost.
+                max_updates_per_iter: 500,
+                lr: 3e-3,
                 rollout_greedy: true,
                 lr_decay_steps: 50_000,
                 lr_final_frac: 0.1,
