@@ -268,6 +268,9 @@ impl Default for FileExpertConfig {
         Self {
             // 10 M steps: on Tag at 2 M the belief expert reads −6.14 (seed 0), at 10 M
             // −5.99; on Hallway2 0.496 and 0.530 (a tenth of the reward slows its start).
+            // `configs/pomdp-file/file-pomdp-expert-tag.json` sets the entropy bonus to 0.05
+            // for Tag: 5 seeds read −5.89 there and −6.45 at 0.01, but Hallway2 reads 0.303
+            // at 0.05 (seed 0), its policy kept near uniform.
             run: file_run(10_000_000),
             pomdp: PomdpFileConfig::default(),
             shaping: Shaping::default(),
