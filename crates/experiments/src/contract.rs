@@ -54,6 +54,18 @@ impl Default for RunConfig {
 }
 
 impl RunConfig {
+    /// A budget of `env_steps` evaluated ten times, on 200 greedy episodes, with a final
+    /// evaluation of 1,000: the schedule of the RockSample and file agents.
+    pub fn greedy_tenths(env_steps: u64) -> RunConfig {
+        RunConfig {
+            env_steps,
+            eval_every: env_steps / 10,
+            eval_episodes: 200,
+            final_eval_episodes: 1000,
+            eval_greedy: true,
+        }
+    }
+
     /// Refuses impossible values, naming the field.
     pub fn validate(&self) -> Result<()> {
         for (name, v) in [

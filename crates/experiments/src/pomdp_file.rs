@@ -240,16 +240,6 @@ fn file_a3c() -> A3cConfig {
     }
 }
 
-fn file_run(env_steps: u64) -> RunConfig {
-    RunConfig {
-        env_steps,
-        eval_every: env_steps / 10,
-        eval_episodes: 200,
-        final_eval_episodes: 1000,
-        eval_greedy: true,
-    }
-}
-
 /// The config of `file-pomdp-expert` and `file-mdp-expert`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -272,7 +262,7 @@ impl Default for FileExpertConfig {
             // Tag's own recipe (`configs/pomdp-file/tag/file-pomdp-expert.json`) sets the
             // entropy bonus to 0.05: 5 seeds read −5.89 there and −6.45 at 0.01, but Hallway2
             // reads 0.303 at 0.05 (seed 0), its policy kept near uniform.
-            run: file_run(10_000_000),
+            run: RunConfig::greedy_tenths(10_000_000),
             pomdp: PomdpFileConfig::default(),
             shaping: Shaping::default(),
             a3c: file_a3c(),
@@ -327,7 +317,7 @@ impl Default for FileDaggerConfig {
         // The RockSample recipe (greedy rollouts, the learning rate decayed to a tenth over the
         // budget), which carried over from Finger unchanged, but for the two fields below.
         Self {
-            run: file_run(50_000),
+            run: RunConfig::greedy_tenths(50_000),
             pomdp: PomdpFileConfig::default(),
             dagger: DaggerConfig {
                 epochs_per_iter: 4.0,
@@ -736,7 +726,7 @@ mod tests {
         let file = tiger_file(&dir, &tiger_text());
         let eval = |shaping: Shaping| {
             let mut c = FileExpertConfig {
-                run: file_run(2_000),
+                run: RunConfig::greedy_tenths(2_000),
                 shaping,
                 a3c: A3cConfig { workers: 1, envs_per_worker: 2, hidden: vec![8], ..file_a3c() },
                 ..Default::default()
@@ -759,7 +749,7 @@ mod tests {
         let dir = tmp("train");
         let file = tiger_file(&dir, &tiger_text());
         let mut c = FileExpertConfig {
-            run: file_run(2_000),
+            run: RunConfig::greedy_tenths(2_000),
             a3c: A3cConfig { workers: 1, envs_per_worker: 2, hidden: vec![8], ..file_a3c() },
             ..Default::default()
         };

@@ -279,6 +279,16 @@ fn measure_curve(domain: &dyn Domain, dir: &Path) -> Result<Vec<(f64, f64)>> {
 /// Builds `domain`'s table from every run directory under `runs_dir`.
 pub fn collect(runs_dir: &Path, domain: &dyn Domain) -> Result<Results> {
     let ((by_row, incomplete), problem) = load_domain(runs_dir, domain)?;
+    table(&by_row, incomplete, problem, domain)
+}
+
+/// The table of `domain`'s runs `by_row`, as [`load_domain`] read them.
+fn table(
+    by_row: &BTreeMap<String, Vec<LoadedRun>>,
+    incomplete: Vec<String>,
+    problem: String,
+    domain: &dyn Domain,
+) -> Result<Results> {
     let first = by_row.values().flatten().next().map(|r| &r.config);
     let references = match first {
         Some(c) => domain.references(c)?,
@@ -565,14 +575,14 @@ fn reference_style(i: usize) -> RowStyle {
     RowStyle { rgb, dash: figures::Dash::Dashed, marker: figures::Marker::Cross }
 }
 
-/// The curves of every row of `domain` and the reference lines: the domain's references, and
-/// the experts' final levels where the domain draws them (Fig. 2).
-pub fn curves(
-    runs_dir: &Path,
+/// The curves of every row of `domain` (its runs `by_row`, as [`load_domain`] read them) and
+/// the reference lines: the domain's references, and the experts' final levels where the
+/// domain draws them (Fig. 2).
+fn curves(
+    by_row: &BTreeMap<String, Vec<LoadedRun>>,
     domain: &dyn Domain,
     results: &Results,
 ) -> Result<(Vec<AgentCurves>, Vec<Reference>)> {
-    let ((by_row, _), _) = load_domain(runs_dir, domain)?;
     let mut out = Vec::new();
     let mut refs: Vec<Reference> = results
         .references
@@ -624,8 +634,10 @@ fn y_range(agents: &[AgentCurves], references: &[Reference]) -> (f64, f64) {
 /// half of one (the four files are four renames, so a kill between two can leave an old
 /// `results.md` beside a new `results.json`, both whole).
 pub fn write_all(runs_dir: &Path, out_dir: &Path, preamble: &str, domain: &dyn Domain) -> Result<Results> {
-    let results = collect(runs_dir, domain)?;
-    let (agents, refs) = curves(runs_dir, domain, &results)?;
+    // Every run is read once, for the table and the curves alike.
+    let ((by_row, incomplete), problem) = load_domain(runs_dir, domain)?;
+    let results = table(&by_row, incomplete, problem, domain)?;
+    let (agents, refs) = curves(&by_row, domain, &results)?;
     ensure!(!agents.is_empty(), "{} holds no {} row's runs", runs_dir.display(), domain.name());
     let json = serde_json::to_string_pretty(&results)?;
     let md = markdown(&results, preamble);

@@ -334,16 +334,6 @@ fn rock_a3c() -> A3cConfig {
     }
 }
 
-fn rock_run(env_steps: u64) -> RunConfig {
-    RunConfig {
-        env_steps,
-        eval_every: env_steps / 10,
-        eval_episodes: 200,
-        final_eval_episodes: 1000,
-        eval_greedy: true,
-    }
-}
-
 /// The config of `rocksample-pomdp-expert` (`configs/rocksample/rocksample-pomdp-expert.json`).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -365,7 +355,7 @@ impl Default for RockPomdpExpertConfig {
         Self {
             // Measured on RockSample(7,8) over 5 seeds: 18.22 after 10M steps, 21.23 after 40M
             // (the sweep of docs/results/rocksample.md).
-            run: rock_run(40_000_000),
+            run: RunConfig::greedy_tenths(40_000_000),
             instance: Instance::R7x8,
             belief: RockBeliefForm::Marginals,
             shaping: Shaping::default(),
@@ -391,7 +381,7 @@ pub struct RockMdpExpertConfig {
 impl Default for RockMdpExpertConfig {
     fn default() -> Self {
         Self {
-            run: rock_run(5_000_000),
+            run: RunConfig::greedy_tenths(5_000_000),
             instance: Instance::R7x8,
             shaping: Shaping::default(),
             a3c: rock_a3c(),
@@ -419,7 +409,7 @@ impl Default for RockDaggerConfig {
         // 16-step learner played its expert's return on every seed measured, on (7,8) and (4,4)
         // (docs/results/rocksample.md).
         Self {
-            run: rock_run(30_000),
+            run: RunConfig::greedy_tenths(30_000),
             instance: Instance::R7x8,
             dagger: DaggerConfig {
                 epochs_per_iter: 4.0,
