@@ -3,26 +3,18 @@
 //! message that names the file and the field, and leaves every file as it was. (The cases of
 //! `docs/results/bad-input.md` that other crates handle are tested there.)
 
+mod common;
+
+use common::{refused, tmp};
+
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::Command;
 
 fn exe() -> Command {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_experiments"));
-    c.env("FINGER_NO_PROGRESS", "1").env("RUST_LOG", "warn").env("FINGER_COMMIT", "test-commit");
+    let mut c = common::exe();
+    c.env("FINGER_COMMIT", "test-commit");
     c
-}
-
-fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("experiments-bad-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
-
-fn refused(o: &Output) -> String {
-    assert!(!o.status.success(), "accepted: {}", String::from_utf8_lossy(&o.stderr));
-    String::from_utf8_lossy(&o.stderr).into_owned()
 }
 
 /// Every file under `dir`, with its bytes.

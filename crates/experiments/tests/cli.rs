@@ -6,31 +6,13 @@
 
 mod common;
 
-use common::{curve_without_wall, final_eval, manifest};
+use common::{curve_without_wall, exe, final_eval, manifest, run, tmp, write};
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output, Stdio};
+use std::process::{Output, Stdio};
 use std::time::{Duration, Instant};
 
 use experiments::provenance::BUILD;
-
-fn exe() -> Command {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_experiments"));
-    c.env("FINGER_NO_PROGRESS", "1").env("RUST_LOG", "warn");
-    c
-}
-
-fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("experiments-cli-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
-
-fn run(args: &[&str]) -> Output {
-    exe().args(args).output().unwrap()
-}
-
 fn stderr(o: &Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()
 }
@@ -40,13 +22,6 @@ const TINY: &str = r#"{
   "run": {"env_steps": 240000, "eval_every": 12000, "eval_episodes": 20, "final_eval_episodes": 50},
   "a3c": {"workers": 1, "envs_per_worker": 4, "hidden": [16]}
 }"#;
-
-fn write(dir: &Path, name: &str, text: &str) -> String {
-    let p = dir.join(name);
-    std::fs::write(&p, text).unwrap();
-    p.display().to_string()
-}
-
 #[test]
 fn configs_with_unknown_fields_or_impossible_values_are_refused_by_name() {
     let d = tmp("refuse");

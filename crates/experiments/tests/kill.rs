@@ -13,9 +13,9 @@
 
 mod common;
 
-use common::{curve_without_wall, final_eval};
+use common::{curve_without_wall, final_eval, tmp};
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
@@ -31,14 +31,6 @@ const TINY: &str = r#"{
 
 const N_KILLS: usize = 20;
 const PAUSE_MS: &str = "15";
-
-fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("experiments-kill-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
-
 fn train(cfg: &Path, out: &Path) -> Command {
     let mut c = Command::new(env!("CARGO_BIN_EXE_experiments"));
     c.env("FINGER_NO_PROGRESS", "1")

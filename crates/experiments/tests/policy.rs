@@ -10,6 +10,10 @@
 
 #![allow(clippy::unwrap_used)]
 
+mod common;
+
+use common::tmp;
+
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -28,14 +32,6 @@ use rl_core::{Env, EnvSpec, Step};
 fn fixture(name: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures").join(name)
 }
-
-fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("experiments-policy-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
-
 /// Trains `agent` with `config` through the command line; returns the run directory.
 fn train(agent: &str, config: &str, expert: Option<&Path>) -> PathBuf {
     let d = tmp(agent);

@@ -6,44 +6,9 @@
 
 mod common;
 
-use common::manifest;
+use common::{manifest, ok, refused, run, tmp, write};
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
-
-fn exe() -> Command {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_experiments"));
-    c.env("FINGER_NO_PROGRESS", "1").env("RUST_LOG", "warn");
-    c
-}
-
-fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("experiments-pomdp-file-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
-
-fn run(args: &[&str]) -> Output {
-    exe().args(args).output().unwrap()
-}
-
-fn ok(o: Output) -> Output {
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    o
-}
-
-fn refused(o: &Output) -> String {
-    assert!(!o.status.success(), "accepted: {}", String::from_utf8_lossy(&o.stdout));
-    String::from_utf8_lossy(&o.stderr).into_owned()
-}
-
-fn write(dir: &Path, name: &str, text: &str) -> String {
-    let p = dir.join(name);
-    std::fs::write(&p, text).unwrap();
-    p.display().to_string()
-}
-
+use std::path::Path;
 fn tiger() -> String {
     let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("../pomdp-classics/models/tiger.pomdp");
     std::fs::read_to_string(p).unwrap()

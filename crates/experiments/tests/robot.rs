@@ -8,6 +8,10 @@
 
 #![allow(clippy::unwrap_used)]
 
+mod common;
+
+use common::tmp;
+
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
@@ -22,14 +26,6 @@ use ur_emulator::{Emulator, EmulatorConfig, cell_safety};
 fn fixture() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/pomdp-expert")
 }
-
-fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("experiments-robot-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
-
 fn exe(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_experiments"))
         .env("FINGER_NO_PROGRESS", "1")

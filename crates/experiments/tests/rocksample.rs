@@ -5,39 +5,9 @@
 
 mod common;
 
-use common::manifest;
+use common::{manifest, ok, run, tmp, write};
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
-
-fn exe() -> Command {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_experiments"));
-    c.env("FINGER_NO_PROGRESS", "1").env("RUST_LOG", "warn");
-    c
-}
-
-fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("experiments-rocksample-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
-
-fn run(args: &[&str]) -> Output {
-    exe().args(args).output().unwrap()
-}
-
-fn ok(o: Output) -> Output {
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    o
-}
-
-fn write(dir: &Path, name: &str, text: &str) -> String {
-    let p = dir.join(name);
-    std::fs::write(&p, text).unwrap();
-    p.display().to_string()
-}
-
+use std::path::Path;
 const EXPERT: &str = r#"{
   "instance": "4_4",
   "run": {"env_steps": 4000, "eval_every": 2000, "eval_episodes": 10, "final_eval_episodes": 20},

@@ -1,8 +1,52 @@
-//! What several test files read back from a run directory.
+//! What several test files share: running the binary, a scratch directory, and what they
+//! read back from a run directory.
 
 #![allow(dead_code)]
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+/// The `experiments` binary, quiet: no progress bars, warnings only.
+pub fn exe() -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_experiments"));
+    c.env("FINGER_NO_PROGRESS", "1").env("RUST_LOG", "warn");
+    c
+}
+
+/// Runs the binary with `args` to its end.
+pub fn run(args: &[&str]) -> Output {
+    exe().args(args).output().unwrap()
+}
+
+/// `o`, after checking that it succeeded (its stderr is the failure message).
+pub fn ok(o: Output) -> Output {
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    o
+}
+
+/// The stderr of `o`, after checking that it failed.
+pub fn refused(o: &Output) -> String {
+    assert!(!o.status.success(), "accepted: {}", String::from_utf8_lossy(&o.stdout));
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+/// An empty scratch directory of this test binary, process and `name`.
+pub fn tmp(name: &str) -> PathBuf {
+    let exe = std::env::current_exe().unwrap();
+    let stem = exe.file_stem().unwrap().to_string_lossy();
+    let binary = stem.split('-').next().unwrap_or("test");
+    let d = std::env::temp_dir().join(format!("experiments-{binary}-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// Writes `text` to `dir/name`; returns the path.
+pub fn write(dir: &Path, name: &str, text: &str) -> String {
+    let p = dir.join(name);
+    std::fs::write(&p, text).unwrap();
+    p.display().to_string()
+}
 
 /// `DIR/manifest.json`.
 pub fn manifest(dir: &Path) -> serde_json::Value {
