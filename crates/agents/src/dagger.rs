@@ -200,6 +200,12 @@ pub struct DaggerConfig {
     /// Whether validation takes the learner's most likely action (true) or samples its policy.
     /// Ours: greedy, as every evaluation of this project is.
     pub validation_greedy: bool,
+    /// The most steps a rollout plays before it is cut and added to the dataset (`None`: to
+    /// the episode's end). Ours, for long discounted episodes: a mistake at step `t` costs
+    /// at most `γ^t` of the return, so late steps that the discount all but erases would
+    /// otherwise fill most of the dataset. Evaluation always plays whole episodes.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub rollout_steps: Option<usize>,
 }
 
 impl Default for DaggerConfig {
@@ -220,6 +226,7 @@ impl Default for DaggerConfig {
             lr_final_frac: 0.1,
             validation_episodes: 0,
             validation_greedy: true,
+            rollout_steps: None,
         }
     }
 }
@@ -250,6 +257,11 @@ impl DaggerConfig {
             if v == 0 {
                 return Err(invalid(format!("dagger.{name} must be at least 1 (got 0)")));
             }
+        }
+        if self.rollout_steps == Some(0) {
+            return Err(invalid(
+                "dagger.rollout_steps must be at least 1 (got 0; leave it out to play whole episodes)",
+            ));
         }
         if let Some(i) = self.head_hidden.iter().position(|&w| w == 0) {
             return Err(invalid(format!("dagger.head_hidden[{i}] must be at least 1 (got 0)")));
@@ -1080,7 +1092,8 @@ where
                 rec.learner_logits.push(row_logits.map(<[f32]>::to_vec));
                 let step = self.envs[j].step(action).map_err(AgentsError::env)?;
                 rec.ret += step.reward;
-                if !step.done() {
+                let cut = self.config.rollout_steps.is_some_and(|n| rec.labels.len() >= n);
+                if !step.done() && !cut {
                     step.obs.write_features(&mut feats);
                     memories[j].push(action, &feats);
                     obs[j] = step.obs;
@@ -1423,6 +1436,7 @@ mod tests {
         check(DaggerConfig { lr: -1.0, ..d() }, "dagger.lr");
         check(DaggerConfig { max_grad_norm: f32::INFINITY, ..d() }, "dagger.max_grad_norm");
         check(DaggerConfig { lr_final_frac: 1.5, ..d() }, "dagger.lr_final_frac");
+        check(DaggerConfig { rollout_steps: Some(0), ..d() }, "dagger.rollout_steps");
         let unknown = serde_json::from_str::<DaggerConfig>(r#"{"lr": 0.001, "bogus": 1}"#);
         assert!(unknown.is_err(), "unknown fields are refused");
     }

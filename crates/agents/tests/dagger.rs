@@ -444,3 +444,26 @@ fn validation_episodes_are_not_the_evaluation_episodes() {
         assert!((0..10_000).all(|k| !eval.contains(&agents::trainer::eval_episode_seed(v, k))));
     }
 }
+
+#[test]
+fn rollouts_are_cut_at_rollout_steps_and_evaluation_is_not() {
+    // Cue-recall episodes run `DELAY + 2` steps; cut at 3, every rollout stops there and only
+    // those 3 labelled steps enter the dataset.
+    let cut = 3;
+    let mut t = trainer(DaggerConfig { rollout_steps: Some(cut), ..small(HistoryLen::Window(16)) }, 5);
+    for _ in 0..2 {
+        let records = t.iterate().unwrap();
+        assert!(
+            records.iter().all(|r| r.actions.len() == cut && !r.terminated),
+            "a rollout was not cut at {cut}"
+        );
+    }
+    let episodes = 2 * small(HistoryLen::Window(16)).episodes_per_iter;
+    assert_eq!(t.dataset().episodes(), episodes);
+    assert_eq!(t.dataset().len(), episodes * cut);
+    assert_eq!(t.env_steps(), (episodes * cut) as u64);
+    // The cut never reached the query, so the learner cannot have been taught the answer, and
+    // evaluation still plays whole episodes (a cut one would end with no success at all).
+    let stats = t.evaluate(200, 3, true).unwrap();
+    assert_eq!(stats.mean_length, (DELAY + 2) as f64);
+}
