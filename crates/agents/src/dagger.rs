@@ -206,6 +206,32 @@ pub struct DaggerConfig {
     /// otherwise fill most of the dataset. Evaluation always plays whole episodes.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub rollout_steps: Option<usize>,
+    /// What the learner is trained to match at each labelled decision. Source: the paper
+    /// (the expert's action); the expert's whole distribution is ours (see [`Targets`]).
+    #[serde(skip_serializing_if = "Targets::is_action")]
+    pub targets: Targets,
+}
+
+/// The training target of a labelled decision.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Targets {
+    /// The expert's most likely action: cross-entropy on hard labels.
+    #[default]
+    Action,
+    /// The expert's action probabilities: cross-entropy to the whole distribution, as policy
+    /// distillation does (Rusu et al. 2016). It tells the learner how close the expert's
+    /// second choice was, which a hard label throws away. The label (the most likely action)
+    /// is still recorded, and the accuracy is still measured against it.
+    Distribution,
+}
+
+impl Targets {
+    /// Whether these are the hard labels (the default, left out of a serialised config so that
+    /// configs written before the field existed keep their hash).
+    pub fn is_action(&self) -> bool {
+        *self == Targets::Action
+    }
 }
 
 impl Default for DaggerConfig {
@@ -227,6 +253,7 @@ impl Default for DaggerConfig {
             validation_episodes: 0,
             validation_greedy: true,
             rollout_steps: None,
+            targets: Targets::Action,
         }
     }
 }
@@ -322,6 +349,25 @@ pub trait Expert<E: Privileged>: Send {
     /// Writes the expert's action in each state into `out` (`out.len() == states.len()`):
     /// `states[k]` is an environment and its current observation.
     fn label(&mut self, states: &[(&E, &E::Obs)], out: &mut [usize]) -> Result<()>;
+
+    /// Writes the expert's action into `out` as [`Expert::label`] does, and its action
+    /// distribution in each state into `probs` (`states.len()` rows of `n_actions`). An expert
+    /// without a distribution gives all its probability to its action (the default).
+    fn label_distribution(
+        &mut self,
+        states: &[(&E, &E::Obs)],
+        out: &mut [usize],
+        n_actions: usize,
+        probs: &mut [f32],
+    ) -> Result<()> {
+        self.label(states, out)?;
+        probs.fill(0.0);
+        for (row, &a) in probs.chunks_exact_mut(n_actions).zip(out.iter()) {
+            *row.get_mut(a)
+                .ok_or_else(|| invalid(format!("the expert chose action {a} of {n_actions}")))? = 1.0;
+        }
+        Ok(())
+    }
 }
 
 /// An MLP actor-critic expert (an A3C expert) on features `X`, labelling with its most likely
@@ -348,9 +394,14 @@ impl<X> MlpExpert<X> {
     }
 }
 
-impl<E: Privileged, X: Features<E>> Expert<E> for MlpExpert<X> {
-    fn label(&mut self, states: &[(&E, &E::Obs)], out: &mut [usize]) -> Result<()> {
-        let Some(&(first, _)) = states.first() else { return Ok(()) };
+impl<X> MlpExpert<X> {
+    /// The expert's logits in each state (`states.len()` rows of its action count).
+    fn logits<E: Privileged>(&mut self, states: &[(&E, &E::Obs)]) -> Result<(&[f32], usize)>
+    where
+        X: Features<E>,
+    {
+        let n_actions = self.net.net().config().heads[MlpActorCritic::ACTOR].d_out;
+        let Some(&(first, _)) = states.first() else { return Ok((&[], n_actions)) };
         let dim = self.features.dim(first);
         let d_in = self.net.net().config().d_in;
         if dim != d_in {
@@ -358,15 +409,40 @@ impl<E: Privileged, X: Features<E>> Expert<E> for MlpExpert<X> {
                 "the expert reads {d_in} features, its feature source writes {dim}"
             )));
         }
-        let n_actions = self.net.net().config().heads[MlpActorCritic::ACTOR].d_out;
         self.x.resize(states.len() * dim, 0.0);
         for (row, (env, obs)) in self.x.chunks_exact_mut(dim).zip(states) {
             self.features.write(env, obs, row);
         }
         let (logits, _) = self.net.act(&self.x, states.len());
+        Ok((logits, n_actions))
+    }
+}
+
+impl<E: Privileged, X: Features<E>> Expert<E> for MlpExpert<X> {
+    fn label(&mut self, states: &[(&E, &E::Obs)], out: &mut [usize]) -> Result<()> {
+        let (logits, n_actions) = self.logits(states)?;
         for (o, row) in out.iter_mut().zip(logits.chunks_exact(n_actions)) {
             *o = policy::argmax(row)
                 .ok_or_else(|| AgentsError::Diverged { what: "the expert's logits are not finite".into() })?;
+        }
+        Ok(())
+    }
+
+    fn label_distribution(
+        &mut self,
+        states: &[(&E, &E::Obs)],
+        out: &mut [usize],
+        n_actions: usize,
+        probs: &mut [f32],
+    ) -> Result<()> {
+        let (logits, n) = self.logits(states)?;
+        if n != n_actions {
+            return Err(invalid(format!("the expert has {n} actions, the learner {n_actions}")));
+        }
+        for ((o, row), p) in out.iter_mut().zip(logits.chunks_exact(n)).zip(probs.chunks_exact_mut(n)) {
+            *o = policy::argmax(row)
+                .ok_or_else(|| AgentsError::Diverged { what: "the expert's logits are not finite".into() })?;
+            policy::softmax(row, p);
         }
         Ok(())
     }
@@ -395,6 +471,9 @@ pub struct Dataset {
     width: usize,
     steps: Vec<f32>,
     labels: Vec<u32>,
+    /// The expert's action distribution at each decision (`n_actions` per label), when the
+    /// targets are distributions ([`Targets::Distribution`]); empty otherwise.
+    probs: Vec<f32>,
     /// First decision of each episode.
     starts: Vec<usize>,
     /// The episode each decision belongs to.
@@ -451,6 +530,40 @@ impl Dataset {
         self.owner.extend(std::iter::repeat_n(episode, labels.len()));
     }
 
+    /// [`Dataset::push`] with the expert's action distribution at each decision
+    /// (`labels.len()` rows of `n_actions`). A dataset holds distributions for every episode
+    /// or for none.
+    ///
+    /// # Panics
+    /// As [`Dataset::push`]; also if `probs` is not one row per label, or if the dataset
+    /// already holds episodes without distributions.
+    pub fn push_with_distributions(&mut self, rows: &[f32], labels: &[u32], probs: &[f32]) {
+        assert!(
+            self.probs.len() == self.labels.len() * (probs.len() / labels.len().max(1)),
+            "a dataset holds distributions for every episode or for none"
+        );
+        assert_eq!(probs.len() % labels.len().max(1), 0, "one distribution per label");
+        self.push(rows, labels);
+        self.probs.extend_from_slice(probs);
+    }
+
+    /// The width of a distribution (the action count) if the dataset holds them.
+    pub fn distribution_width(&self) -> Option<usize> {
+        (!self.probs.is_empty()).then(|| self.probs.len() / self.labels.len())
+    }
+
+    /// The distributions of the decisions of [`Dataset::window`]`(mode, u)`, if held.
+    ///
+    /// # Panics
+    /// If the unit is not in the dataset.
+    pub fn window_distributions(&self, mode: HistoryLen, u: Unit) -> Option<&[f32]> {
+        let n = self.distribution_width()?;
+        let first = self.starts[u.episode as usize];
+        let end = u.end as usize;
+        let start = mode.window().map_or(0, |w| (end + 1).saturating_sub(w));
+        Some(&self.probs[(first + start) * n..(first + end + 1) * n])
+    }
+
     /// The minibatch units under `mode`, in order (see [`Unit`]).
     pub fn units(&self, mode: HistoryLen) -> Vec<Unit> {
         let mut out = Vec::new();
@@ -496,7 +609,17 @@ impl Dataset {
         };
         let (_, labels) = ck.tensor(&format!("{PREFIX}/dataset/labels"))?;
         let (_, lengths) = ck.tensor(&format!("{PREFIX}/dataset/lengths"))?;
-        Dataset::from_parts(width, steps, &labels, &lengths, n_actions)
+        let probs = Self::checkpoint_distributions(ck)?;
+        Dataset::from_parts(width, steps, &labels, &lengths, probs, n_actions)
+    }
+
+    /// The distributions a checkpoint holds (`None` for a dataset of hard labels).
+    fn checkpoint_distributions(ck: &Checkpoint) -> Result<Option<Vec<f32>>> {
+        let name = format!("{PREFIX}/dataset/probs");
+        if !ck.tensor_names().any(|n| n == name) {
+            return Ok(None);
+        }
+        Ok(Some(ck.tensor(&name)?.1))
     }
 
     /// Length of each episode, in order.
@@ -510,6 +633,7 @@ impl Dataset {
         steps: Vec<f32>,
         labels: &[f32],
         lengths: &[f32],
+        probs: Option<Vec<f32>>,
         n_actions: usize,
     ) -> Result<Self> {
         let bad = |what: String| AgentsError::IncompatibleCheckpoint { what };
@@ -530,6 +654,19 @@ impl Dataset {
         let mut d = Dataset::new(width);
         d.steps = steps;
         d.labels = labels.iter().map(|&v| as_int(v, n_actions as f32)).collect::<Result<_>>()?;
+        if let Some(p) = probs {
+            if p.len() != d.labels.len() * n_actions {
+                return Err(bad(format!(
+                    "dataset: {} probabilities for {} labels of {n_actions} actions",
+                    p.len(),
+                    d.labels.len()
+                )));
+            }
+            if let Some(v) = p.iter().find(|v| !(v.is_finite() && (0.0..=1.0).contains(*v))) {
+                return Err(bad(format!("dataset probability {v} is not in [0, 1]")));
+            }
+            d.probs = p;
+        }
         let mut start = 0usize;
         for (i, &len) in lengths.iter().enumerate() {
             let len = as_int(len, 16_777_216.0)? as usize;
@@ -579,6 +716,7 @@ pub struct BcScratch {
     masks: Vec<f32>,
     targets: Vec<usize>,
     weights: Vec<f32>,
+    soft: Vec<f32>,
     grads: Vec<f32>,
 }
 
@@ -616,6 +754,11 @@ fn group_loss(
     let padded = write_batch(&rows, width, steps, &mut s.x, &mut s.masks);
     let input = SeqInput { x: &s.x, steps, batch: b, init: None, masks: padded.then_some(&s.masks[..]) };
     s.targets.clear();
+    let n_actions = dataset.distribution_width();
+    let soft: Vec<&[f32]> = match n_actions {
+        Some(_) => units.iter().map(|&u| dataset.window_distributions(mode, u).unwrap_or(&[])).collect(),
+        None => Vec::new(),
+    };
     if prefixes {
         // Every real step is a trained decision; left-padded rows carry weight 0 (and any
         // valid target).
@@ -631,10 +774,34 @@ fn group_loss(
             }
             decisions += labels.len();
         }
-        (learner.bc_loss_and_grad(&input, HeadRows::All, &s.targets, Some(&s.weights)), decisions)
+        let stats = match n_actions {
+            Some(n) => {
+                // Padded rows keep a zero target; their weight is 0.
+                s.soft.clear();
+                s.soft.resize(steps * b * n, 0.0);
+                for (bi, (q, (_, labels))) in soft.iter().zip(&windows).enumerate() {
+                    let first = steps - labels.len();
+                    for t in 0..labels.len() {
+                        let row = (first + t) * b + bi;
+                        s.soft[row * n..(row + 1) * n].copy_from_slice(&q[t * n..(t + 1) * n]);
+                    }
+                }
+                learner.bc_soft_loss_and_grad(&input, HeadRows::All, &s.targets, &s.soft, Some(&s.weights))
+            }
+            None => learner.bc_loss_and_grad(&input, HeadRows::All, &s.targets, Some(&s.weights)),
+        };
+        (stats, decisions)
     } else {
         s.targets.extend(windows.iter().map(|(_, l)| l[l.len() - 1] as usize));
-        (learner.bc_loss_and_grad(&input, HeadRows::Last, &s.targets, None), b)
+        let stats = match n_actions {
+            Some(n) => {
+                s.soft.clear();
+                s.soft.extend(soft.iter().flat_map(|q| &q[q.len() - n..]));
+                learner.bc_soft_loss_and_grad(&input, HeadRows::Last, &s.targets, &s.soft, None)
+            }
+            None => learner.bc_loss_and_grad(&input, HeadRows::Last, &s.targets, None),
+        };
+        (stats, b)
     }
 }
 
@@ -1039,13 +1206,25 @@ where
         let mut expert_acts = Vec::with_capacity(n);
         let mut learner_rows = Vec::with_capacity(n);
         let mut finished = vec![false; n];
+        let soft = self.config.targets == Targets::Distribution;
+        let mut probs: Vec<f32> = Vec::new();
+        let mut episode_probs: Vec<Vec<f32>> = vec![Vec::new(); n];
         while !active.is_empty() {
             // The expert labels the state every running episode is in.
             let states: Vec<(&E, &E::Obs)> = active.iter().map(|&j| (&self.envs[j], &obs[j])).collect();
             labels.clear();
             labels.resize(active.len(), 0);
             self.clock.lap(Phase::Env);
-            self.expert.label(&states, &mut labels)?;
+            if soft {
+                probs.clear();
+                probs.resize(active.len() * n_actions, 0.0);
+                self.expert.label_distribution(&states, &mut labels, n_actions, &mut probs)?;
+                for (k, &j) in active.iter().enumerate() {
+                    episode_probs[j].extend_from_slice(&probs[k * n_actions..(k + 1) * n_actions]);
+                }
+            } else {
+                self.expert.label(&states, &mut labels)?;
+            }
             drop(states);
             // The mixture's coin, one per running episode and step.
             expert_acts.clear();
@@ -1103,7 +1282,11 @@ where
                     let len = rec.labels.len();
                     let rows = &memories[j].history().steps()[..len * self.dataset.width()];
                     let labels: Vec<u32> = rec.labels.iter().map(|&a| a as u32).collect();
-                    self.dataset.push(rows, &labels);
+                    if soft {
+                        self.dataset.push_with_distributions(rows, &labels, &episode_probs[j]);
+                    } else {
+                        self.dataset.push(rows, &labels);
+                    }
                     self.sums.episodes += 1;
                     self.sums.successes += u64::from(rec.success());
                     self.sums.lengths += len as u64;
@@ -1308,6 +1491,9 @@ where
         ck.put_tensor(&format!("{PREFIX}/dataset/labels"), &[labels.len()], &labels);
         let lengths: Vec<f32> = d.lengths().iter().map(|&l| l as f32).collect();
         ck.put_tensor(&format!("{PREFIX}/dataset/lengths"), &[lengths.len()], &lengths);
+        if let Some(n) = d.distribution_width() {
+            ck.put_tensor(&format!("{PREFIX}/dataset/probs"), &[d.len(), n], &d.probs);
+        }
         let c = &mut ck.manifest.counters;
         c.insert("env_steps".into(), self.env_steps);
         c.insert(format!("{PREFIX}/iteration"), self.iteration);
@@ -1365,7 +1551,14 @@ where
         }
         let (_, labels) = ck.tensor(&format!("{PREFIX}/dataset/labels"))?;
         let (_, lengths) = ck.tensor(&format!("{PREFIX}/dataset/lengths"))?;
-        let dataset = Dataset::from_parts(self.dataset.width(), steps, &labels, &lengths, self.n_actions)?;
+        let probs = Dataset::checkpoint_distributions(ck)?;
+        if probs.is_some() != (self.config.targets == Targets::Distribution) {
+            return Err(AgentsError::IncompatibleCheckpoint {
+                what: format!("the dataset's targets are not this config's ({:?})", self.config.targets),
+            });
+        }
+        let dataset =
+            Dataset::from_parts(self.dataset.width(), steps, &labels, &lengths, probs, self.n_actions)?;
         let explore = ck.rng(&format!("{PREFIX}/explore"))?;
         let act = ck.rng(&format!("{PREFIX}/act"))?;
         let batch = ck.rng(&format!("{PREFIX}/batch"))?;
@@ -1457,23 +1650,30 @@ mod tests {
 
     #[test]
     fn a_dataset_refuses_inconsistent_checkpoint_parts() {
-        let ok = Dataset::from_parts(2, vec![0.0; 6], &[0.0, 1.0, 1.0], &[2.0, 1.0], 2).unwrap();
+        let ok = Dataset::from_parts(2, vec![0.0; 6], &[0.0, 1.0, 1.0], &[2.0, 1.0], None, 2).unwrap();
         assert_eq!(ok.episodes(), 2);
         assert_eq!(ok.episode(1), (&[0.0f32, 0.0][..], &[1u32][..]));
-        assert!(Dataset::from_parts(2, vec![0.0; 5], &[0.0, 1.0, 1.0], &[3.0], 2).is_err());
+        assert!(Dataset::from_parts(2, vec![0.0; 5], &[0.0, 1.0, 1.0], &[3.0], None, 2).is_err());
         assert!(
-            Dataset::from_parts(2, vec![0.0; 6], &[0.0, 2.0, 1.0], &[3.0], 2).is_err(),
+            Dataset::from_parts(2, vec![0.0; 6], &[0.0, 2.0, 1.0], &[3.0], None, 2).is_err(),
             "label out of range"
         );
         assert!(
-            Dataset::from_parts(2, vec![0.0; 6], &[0.0, 0.5, 1.0], &[3.0], 2).is_err(),
+            Dataset::from_parts(2, vec![0.0; 6], &[0.0, 0.5, 1.0], &[3.0], None, 2).is_err(),
             "fractional label"
         );
-        assert!(Dataset::from_parts(2, vec![0.0; 6], &[0.0, 1.0, 1.0], &[2.0], 2).is_err(), "lengths short");
         assert!(
-            Dataset::from_parts(2, vec![0.0; 6], &[0.0, 1.0, 1.0], &[3.0, 0.0], 2).is_err(),
+            Dataset::from_parts(2, vec![0.0; 6], &[0.0, 1.0, 1.0], &[2.0], None, 2).is_err(),
+            "lengths short"
+        );
+        assert!(
+            Dataset::from_parts(2, vec![0.0; 6], &[0.0, 1.0, 1.0], &[3.0, 0.0], None, 2).is_err(),
             "empty episode"
         );
-        assert!(Dataset::from_parts(2, vec![0.0; 6], &[0.0, 1.0, 1.0], &[f32::NAN], 2).is_err());
+        assert!(Dataset::from_parts(2, vec![0.0; 6], &[0.0, 1.0, 1.0], &[f32::NAN], None, 2).is_err());
+        let probs = |p: Vec<f32>| Dataset::from_parts(2, vec![0.0; 6], &[0.0, 1.0, 1.0], &[3.0], Some(p), 2);
+        assert_eq!(probs(vec![1.0, 0.0, 0.2, 0.8, 0.5, 0.5]).unwrap().distribution_width(), Some(2));
+        assert!(probs(vec![1.0, 0.0, 0.2, 0.8]).is_err(), "probabilities short");
+        assert!(probs(vec![1.0, 0.0, 1.2, -0.2, 0.5, 0.5]).is_err(), "probability out of range");
     }
 }

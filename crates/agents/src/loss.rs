@@ -234,6 +234,56 @@ pub fn cross_entropy(
     CeStats { loss: (loss / total) as f32, accuracy: (correct / total) as f32 }
 }
 
+/// Cross-entropy of `logits` (`rows × n_classes`) against target distributions `probs`
+/// (`rows × n_classes`, each row a distribution): `−Σ_j q_j log p_j` per row, weighted by
+/// `weights` as in [`cross_entropy`]. `labels` only score the accuracy (the fraction of rows
+/// whose largest logit is the label). Writes `d loss / d logits = w (p − q) / Σw`; with
+/// one-hot `probs` on the labels it is [`cross_entropy`].
+///
+/// # Panics
+/// On mismatched lengths, a label out of range, or weights that sum to zero or less.
+pub fn soft_cross_entropy(
+    logits: &[f32],
+    n_classes: usize,
+    probs: &[f32],
+    labels: &[usize],
+    weights: Option<&[f32]>,
+    dlogits: &mut [f32],
+) -> CeStats {
+    let rows = labels.len();
+    check_rows("soft_cross_entropy logits", logits.len(), rows, n_classes);
+    check_rows("soft_cross_entropy probs", probs.len(), rows, n_classes);
+    check_rows("soft_cross_entropy dlogits", dlogits.len(), rows, n_classes);
+    if let Some(w) = weights {
+        assert_eq!(w.len(), rows, "one weight per row");
+    }
+    let total: f64 = weights.map_or(rows as f64, |w| w.iter().map(|&x| f64::from(x)).sum());
+    if rows == 0 {
+        return CeStats::default();
+    }
+    assert!(total > 0.0, "soft_cross_entropy: the weights sum to {total}");
+    let mut scratch = RowScratch::new(n_classes);
+    let lp = scratch.get();
+    let (mut loss, mut correct) = (0.0f64, 0.0f64);
+    for i in 0..rows {
+        let w = weights.map_or(1.0, |w| f64::from(w[i]));
+        let z = &logits[i * n_classes..(i + 1) * n_classes];
+        let q = &probs[i * n_classes..(i + 1) * n_classes];
+        let y = labels[i];
+        assert!(y < n_classes, "label {y} is out of range 0..{n_classes}");
+        log_softmax(z, lp);
+        loss -= w * q.iter().zip(lp.iter()).map(|(&qj, &lj)| f64::from(qj) * f64::from(lj)).sum::<f64>();
+        if crate::policy::argmax(z) == Some(y) {
+            correct += w;
+        }
+        let d = &mut dlogits[i * n_classes..(i + 1) * n_classes];
+        for ((dj, &lj), &qj) in d.iter_mut().zip(lp.iter()).zip(q) {
+            *dj = (w * (f64::from(lj).exp() - f64::from(qj)) / total) as f32;
+        }
+    }
+    CeStats { loss: (loss / total) as f32, accuracy: (correct / total) as f32 }
+}
+
 /// Huber loss of `Q(s_i, a_i)` against `targets` (constants), threshold `delta`
 /// (`F.huber_loss`: `½x²` inside `|x| ≤ δ`, `δ(|x| − ½δ)` outside), weighted mean over rows.
 /// Writes `d loss / d Q` into `dq` (non-zero only at the taken actions).
@@ -336,6 +386,46 @@ mod tests {
         let s = huber_td(&q, 2, &[1, 0], &[0.0, 0.0], 1.0, Some(&[1.0, 0.0]), &mut dq);
         assert!((s.loss - 0.125).abs() < 1e-7);
         assert_eq!(dq, [0.0, 0.5, 0.0, 0.0]);
+    }
+
+    #[test]
+    fn soft_cross_entropy_is_cross_entropy_on_one_hot_targets_and_its_gradient_is_p_minus_q() {
+        let logits = [0.3f32, -1.2, 0.8, 2.0, 0.1, -0.4];
+        let labels = [2usize, 0];
+        let w = [0.5f32, 2.0];
+        let one_hot = [0.0f32, 0.0, 1.0, 1.0, 0.0, 0.0];
+        let (mut d_hard, mut d_soft) = ([0.0f32; 6], [0.0f32; 6]);
+        let hard = cross_entropy(&logits, 3, &labels, Some(&w), &mut d_hard);
+        let soft = soft_cross_entropy(&logits, 3, &one_hot, &labels, Some(&w), &mut d_soft);
+        assert!((hard.loss - soft.loss).abs() < 1e-6 && hard.accuracy == soft.accuracy);
+        for (a, b) in d_hard.iter().zip(&d_soft) {
+            assert!((a - b).abs() < 1e-7, "{d_hard:?} {d_soft:?}");
+        }
+        // A soft target: the loss is the weighted mean of −Σ q log p and its gradient matches
+        // central differences.
+        let q = [0.2f32, 0.3, 0.5, 0.6, 0.1, 0.3];
+        let mut d = [0.0f32; 6];
+        let s = soft_cross_entropy(&logits, 3, &q, &labels, Some(&w), &mut d);
+        let f = |z: &[f32]| -> f64 {
+            let mut total = 0.0;
+            for i in 0..2 {
+                let row = &z[i * 3..i * 3 + 3];
+                let m = row.iter().fold(f32::NEG_INFINITY, |a, &b| a.max(b));
+                let lse = f64::from(m) + row.iter().map(|&v| f64::from(v - m).exp()).sum::<f64>().ln();
+                total -= f64::from(w[i])
+                    * (0..3).map(|j| f64::from(q[i * 3 + j]) * (f64::from(row[j]) - lse)).sum::<f64>();
+            }
+            total / 2.5
+        };
+        assert!((f64::from(s.loss) - f(&logits)).abs() < 1e-5);
+        for k in 0..6 {
+            let (mut up, mut down) = (logits, logits);
+            up[k] += 1e-3;
+            down[k] -= 1e-3;
+            let numeric = (f(&up) - f(&down)) / 2e-3;
+            assert!((numeric - f64::from(d[k])).abs() < 1e-4, "logit {k}: {numeric} against {}", d[k]);
+        }
+        assert_eq!(s.accuracy, hard.accuracy);
     }
 
     #[test]

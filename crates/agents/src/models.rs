@@ -326,6 +326,29 @@ impl LstmPolicy {
         self.net.backward_seq_fresh(&[Some(&self.dlogits)]);
         stats
     }
+
+    /// [`LstmPolicy::bc_loss_and_grad`] against target distributions `probs` (one row of
+    /// `n_actions` per label; [`loss::soft_cross_entropy`]); `labels` score the accuracy.
+    ///
+    /// # Panics
+    /// If `labels` or `probs` does not match `rows`.
+    pub fn bc_soft_loss_and_grad(
+        &mut self,
+        input: &SeqInput<'_>,
+        rows: HeadRows,
+        labels: &[usize],
+        probs: &[f32],
+        weights: Option<&[f32]>,
+    ) -> CeStats {
+        let n = targets_len(input, rows);
+        assert_eq!(labels.len(), n, "BC: {} labels for {n} rows", labels.len());
+        self.net.forward_seq(input.x, input.steps, input.batch, input.init, input.masks, rows);
+        self.dlogits.resize(n * self.n_actions, 0.0);
+        let out = self.net.seq_output(0);
+        let stats = loss::soft_cross_entropy(out, self.n_actions, probs, labels, weights, &mut self.dlogits);
+        self.net.backward_seq_fresh(&[Some(&self.dlogits)]);
+        stats
+    }
 }
 
 /// LSTM → Q MLP (DRQN).

@@ -6,7 +6,7 @@
 mod cue_recall;
 
 use agents::Checkpoint;
-use agents::dagger::{BcScratch, BetaSchedule, Dagger, DaggerConfig, EpisodeRecord, bc_update};
+use agents::dagger::{BcScratch, BetaSchedule, Dagger, DaggerConfig, EpisodeRecord, Targets, bc_update};
 use agents::history::{History, HistoryLen, window_ending_at, write_batch};
 use agents::history_policy::{HistoryMemory, HistoryScratch, head_outputs};
 use agents::nn::HeadRows;
@@ -466,4 +466,83 @@ fn rollouts_are_cut_at_rollout_steps_and_evaluation_is_not() {
     // evaluation still plays whole episodes (a cut one would end with no success at all).
     let stats = t.evaluate(200, 3, true).unwrap();
     assert_eq!(stats.mean_length, (DELAY + 2) as f64);
+}
+
+#[test]
+fn distribution_targets_of_a_one_hot_expert_train_exactly_as_action_targets() {
+    for mode in [HistoryLen::Window(16), HistoryLen::Full] {
+        let run = |targets| {
+            let mut t = trainer(DaggerConfig { targets, ..small(mode) }, 4);
+            for _ in 0..3 {
+                t.iterate().unwrap();
+            }
+            t
+        };
+        let (hard, soft) = (run(Targets::Action), run(Targets::Distribution));
+        assert_eq!(soft.dataset().distribution_width(), Some(N_CUES));
+        assert_eq!(hard.dataset().distribution_width(), None);
+        assert_eq!(
+            policy_bits(&hard),
+            policy_bits(&soft),
+            "{mode:?}: one-hot distributions trained differently"
+        );
+    }
+}
+
+#[test]
+fn the_learner_matches_the_experts_distribution_and_still_recovers_it() {
+    // The expert puts 0.7 on the right cue: trained to its distribution, the learner's most
+    // likely action is still the expert's, and its probability of it is near 0.7, not the
+    // near-certainty that hard labels teach.
+    let expert = CueExpert { confidence: Some(0.7), ..CueExpert::default() };
+    let config = DaggerConfig { targets: Targets::Distribution, ..small(HistoryLen::Window(16)) };
+    let mut t = Dagger::new(config, 3, Box::new(|| CueRecall::new(N_CUES, DELAY)), expert).unwrap();
+    for _ in 0..25 {
+        t.iterate().unwrap();
+    }
+    assert!(t.evaluate(500, 21, true).unwrap().success_rate >= 0.99);
+    // The learner's probability of the expert's action at the query, over the dataset.
+    let d = t.dataset();
+    let (mut sum, mut count) = (0.0f64, 0usize);
+    let mut learner = t.learner().clone();
+    for e in 0..d.episodes().min(64) {
+        let (rows, labels) = d.episode(e);
+        let width = d.width();
+        let steps = labels.len();
+        let input = agents::SeqInput { x: rows, steps, batch: 1, init: None, masks: None };
+        let logits = learner.logits(&input, HeadRows::All).to_vec();
+        let last = &logits[(steps - 1) * N_CUES..steps * N_CUES];
+        let mut p = [0.0f32; N_CUES];
+        agents::policy::softmax(last, &mut p);
+        sum += f64::from(p[labels[steps - 1] as usize]);
+        count += 1;
+        assert_eq!(rows.len(), steps * width);
+    }
+    let mean = sum / count as f64;
+    assert!((mean - 0.7).abs() < 0.1, "the learner gives the expert's action {mean:.3} at the query");
+}
+
+#[test]
+fn a_checkpoint_with_distributions_resumes_exactly_and_a_hard_label_run_refuses_it() {
+    let expert = || CueExpert { confidence: Some(0.8), ..CueExpert::default() };
+    let config = DaggerConfig { targets: Targets::Distribution, ..small(HistoryLen::Window(16)) };
+    let make = |config: DaggerConfig| {
+        Dagger::new(config, 8, Box::new(|| CueRecall::new(N_CUES, DELAY)), expert()).unwrap()
+    };
+    let mut straight = make(config.clone());
+    for _ in 0..3 {
+        straight.iterate().unwrap();
+    }
+    let mut first = make(config.clone());
+    for _ in 0..2 {
+        first.iterate().unwrap();
+    }
+    let bytes = first.checkpoint().unwrap().to_bytes().unwrap();
+    let mut resumed = make(config.clone());
+    resumed.restore(&Checkpoint::from_bytes(&bytes).unwrap()).unwrap();
+    resumed.iterate().unwrap();
+    assert_eq!(policy_bits(&resumed), policy_bits(&straight));
+    assert_eq!(resumed.dataset(), straight.dataset());
+    let mut hard = make(DaggerConfig { targets: Targets::Action, ..config });
+    assert!(hard.restore(&Checkpoint::from_bytes(&bytes).unwrap()).is_err());
 }

@@ -129,6 +129,9 @@ pub fn expert_action(privileged: &[f32]) -> usize {
 pub struct CueExpert {
     pub queries: Vec<Vec<f32>>,
     pub record: bool,
+    /// If set, the probability its distribution gives its action (the rest is spread evenly
+    /// over the other cues); unset, the distribution is one-hot (the trait's default).
+    pub confidence: Option<f32>,
 }
 
 impl Expert<CueRecall> for CueExpert {
@@ -140,6 +143,29 @@ impl Expert<CueRecall> for CueExpert {
             if self.record {
                 self.queries.push(p);
             }
+        }
+        Ok(())
+    }
+
+    fn label_distribution(
+        &mut self,
+        states: &[(&CueRecall, &CueObs)],
+        out: &mut [usize],
+        n_actions: usize,
+        probs: &mut [f32],
+    ) -> Result<()> {
+        self.label(states, out)?;
+        let Some(c) = self.confidence else {
+            // The default: one-hot on the label.
+            probs.fill(0.0);
+            for (row, &a) in probs.chunks_exact_mut(n_actions).zip(out.iter()) {
+                row[a] = 1.0;
+            }
+            return Ok(());
+        };
+        for (row, &a) in probs.chunks_exact_mut(n_actions).zip(out.iter()) {
+            row.fill((1.0 - c) / (n_actions - 1) as f32);
+            row[a] = c;
         }
         Ok(())
     }
