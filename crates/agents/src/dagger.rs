@@ -79,7 +79,7 @@ use crate::history::{HistoryLen, step_width, write_batch};
 use crate::history_policy::{self, Choice, HistoryMemory, HistoryScratch};
 use crate::kernels::Backend;
 use crate::loss::CeStats;
-use crate::models::{LstmPolicy, MlpActorCritic, RecurrentShape, SeqInput};
+use crate::models::{BcTargets, LstmPolicy, MlpActorCritic, RecurrentShape, SeqInput};
 use crate::nn::HeadRows;
 use crate::optim::{Adam, AdamConfig, Optimizer, clip_coefficient};
 use crate::policy;
@@ -210,6 +210,17 @@ pub struct DaggerConfig {
     /// (the expert's action); the expert's whole distribution is ours (see [`Targets`]).
     #[serde(skip_serializing_if = "Targets::is_action")]
     pub targets: Targets,
+    /// Weight of an auxiliary loss that trains a second head of the learner to predict the
+    /// privileged features of the state at each decision from its LSTM state (squared error;
+    /// 0: no second head). The minimiser is the features' posterior mean given the history:
+    /// for a one-hot hidden state, the exact belief. So the loss teaches the LSTM to carry
+    /// what the expert reads. Acting never reads the head. Ours.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub state_prediction: f32,
+}
+
+fn is_zero(v: &f32) -> bool {
+    *v == 0.0
 }
 
 /// The training target of a labelled decision.
@@ -254,6 +265,7 @@ impl Default for DaggerConfig {
             validation_greedy: true,
             rollout_steps: None,
             targets: Targets::Action,
+            state_prediction: 0.0,
         }
     }
 }
@@ -284,6 +296,12 @@ impl DaggerConfig {
             if v == 0 {
                 return Err(invalid(format!("dagger.{name} must be at least 1 (got 0)")));
             }
+        }
+        if !(self.state_prediction.is_finite() && self.state_prediction >= 0.0) {
+            return Err(invalid(format!(
+                "dagger.state_prediction must be finite and non-negative (got {})",
+                self.state_prediction
+            )));
         }
         if self.rollout_steps == Some(0) {
             return Err(invalid(
@@ -474,6 +492,9 @@ pub struct Dataset {
     /// The expert's action distribution at each decision (`n_actions` per label), when the
     /// targets are distributions ([`Targets::Distribution`]); empty otherwise.
     probs: Vec<f32>,
+    /// The privileged features of the state at each decision, when the learner predicts them
+    /// ([`DaggerConfig::state_prediction`]); empty otherwise.
+    privileged: Vec<f32>,
     /// First decision of each episode.
     starts: Vec<usize>,
     /// The episode each decision belongs to.
@@ -530,21 +551,33 @@ impl Dataset {
         self.owner.extend(std::iter::repeat_n(episode, labels.len()));
     }
 
-    /// [`Dataset::push`] with the expert's action distribution at each decision
-    /// (`labels.len()` rows of `n_actions`). A dataset holds distributions for every episode
-    /// or for none.
+    /// [`Dataset::push`] with, per decision, the expert's action distribution (`probs`) and
+    /// the state's privileged features (`privileged`), each one row per label. A dataset holds
+    /// each of them for every episode or for none.
     ///
     /// # Panics
-    /// As [`Dataset::push`]; also if `probs` is not one row per label, or if the dataset
-    /// already holds episodes without distributions.
-    pub fn push_with_distributions(&mut self, rows: &[f32], labels: &[u32], probs: &[f32]) {
-        assert!(
-            self.probs.len() == self.labels.len() * (probs.len() / labels.len().max(1)),
-            "a dataset holds distributions for every episode or for none"
-        );
-        assert_eq!(probs.len() % labels.len().max(1), 0, "one distribution per label");
+    /// As [`Dataset::push`]; also if a row count is not the label count, or if the dataset
+    /// holds episodes with a different set of them.
+    pub fn push_with(
+        &mut self,
+        rows: &[f32],
+        labels: &[u32],
+        probs: Option<&[f32]>,
+        privileged: Option<&[f32]>,
+    ) {
+        let n = labels.len().max(1);
+        for (held, new) in [(&self.probs, probs), (&self.privileged, privileged)] {
+            let w = new.map_or(0, |v| v.len() / n);
+            assert_eq!(new.map_or(0, <[f32]>::len), w * labels.len(), "one row per label");
+            assert_eq!(
+                held.len(),
+                self.labels.len() * w,
+                "a dataset holds an extra for every episode or for none"
+            );
+        }
         self.push(rows, labels);
-        self.probs.extend_from_slice(probs);
+        self.probs.extend_from_slice(probs.unwrap_or(&[]));
+        self.privileged.extend_from_slice(privileged.unwrap_or(&[]));
     }
 
     /// The width of a distribution (the action count) if the dataset holds them.
@@ -552,16 +585,32 @@ impl Dataset {
         (!self.probs.is_empty()).then(|| self.probs.len() / self.labels.len())
     }
 
+    /// The width of the privileged features if the dataset holds them.
+    pub fn privileged_width(&self) -> Option<usize> {
+        (!self.privileged.is_empty()).then(|| self.privileged.len() / self.labels.len())
+    }
+
     /// The distributions of the decisions of [`Dataset::window`]`(mode, u)`, if held.
     ///
     /// # Panics
     /// If the unit is not in the dataset.
     pub fn window_distributions(&self, mode: HistoryLen, u: Unit) -> Option<&[f32]> {
-        let n = self.distribution_width()?;
+        Some(self.window_of(&self.probs, self.distribution_width()?, mode, u))
+    }
+
+    /// The privileged features of the decisions of [`Dataset::window`]`(mode, u)`, if held.
+    ///
+    /// # Panics
+    /// If the unit is not in the dataset.
+    pub fn window_privileged(&self, mode: HistoryLen, u: Unit) -> Option<&[f32]> {
+        Some(self.window_of(&self.privileged, self.privileged_width()?, mode, u))
+    }
+
+    fn window_of<'a>(&self, per_decision: &'a [f32], n: usize, mode: HistoryLen, u: Unit) -> &'a [f32] {
         let first = self.starts[u.episode as usize];
         let end = u.end as usize;
         let start = mode.window().map_or(0, |w| (end + 1).saturating_sub(w));
-        Some(&self.probs[(first + start) * n..(first + end + 1) * n])
+        &per_decision[(first + start) * n..(first + end + 1) * n]
     }
 
     /// The minibatch units under `mode`, in order (see [`Unit`]).
@@ -609,17 +658,44 @@ impl Dataset {
         };
         let (_, labels) = ck.tensor(&format!("{PREFIX}/dataset/labels"))?;
         let (_, lengths) = ck.tensor(&format!("{PREFIX}/dataset/lengths"))?;
-        let probs = Self::checkpoint_distributions(ck)?;
-        Dataset::from_parts(width, steps, &labels, &lengths, probs, n_actions)
+        let mut d = Dataset::from_parts(
+            width,
+            steps,
+            &labels,
+            &lengths,
+            Self::checkpoint_extra(ck, "probs")?,
+            n_actions,
+        )?;
+        d.set_privileged(Self::checkpoint_extra(ck, "privileged")?)?;
+        Ok(d)
     }
 
-    /// The distributions a checkpoint holds (`None` for a dataset of hard labels).
-    fn checkpoint_distributions(ck: &Checkpoint) -> Result<Option<Vec<f32>>> {
-        let name = format!("{PREFIX}/dataset/probs");
+    /// The per-decision extra `name` a checkpoint holds (`None` if it has none).
+    fn checkpoint_extra(ck: &Checkpoint, name: &str) -> Result<Option<Vec<f32>>> {
+        let name = format!("{PREFIX}/dataset/{name}");
         if !ck.tensor_names().any(|n| n == name) {
             return Ok(None);
         }
         Ok(Some(ck.tensor(&name)?.1))
+    }
+
+    /// Sets the privileged features of a dataset rebuilt from a checkpoint, refusing a count
+    /// that is not a whole row per decision or a value that is not finite.
+    fn set_privileged(&mut self, privileged: Option<Vec<f32>>) -> Result<()> {
+        let Some(p) = privileged else { return Ok(()) };
+        let bad = |what: String| AgentsError::IncompatibleCheckpoint { what };
+        if self.labels.is_empty() || p.is_empty() || p.len() % self.labels.len() != 0 {
+            return Err(bad(format!(
+                "dataset: {} privileged values for {} decisions",
+                p.len(),
+                self.labels.len()
+            )));
+        }
+        if let Some(v) = p.iter().find(|v| !v.is_finite()) {
+            return Err(bad(format!("dataset privileged value {v} is not finite")));
+        }
+        self.privileged = p;
+        Ok(())
     }
 
     /// Length of each episode, in order.
@@ -717,6 +793,7 @@ pub struct BcScratch {
     targets: Vec<usize>,
     weights: Vec<f32>,
     soft: Vec<f32>,
+    state: Vec<f32>,
     grads: Vec<f32>,
 }
 
@@ -733,15 +810,38 @@ pub struct BcStats {
     pub decisions: usize,
 }
 
-/// The cross-entropy of one group of units (all prefixes, or all later windows) with its
-/// gradient left fresh in the learner's gradient buffer; returns the statistics and the
-/// number of trained decisions.
+/// Writes the per-decision rows `extra` (of `n` values each) of every unit's window into
+/// `out`, laid out as the head rows of the pass: every step of the padded windows
+/// (`prefixes`, padded rows zero) or the last step of each.
+fn extra_rows(extra: &[&[f32]], n: usize, steps: usize, prefixes: bool, out: &mut Vec<f32>) {
+    out.clear();
+    if prefixes {
+        let b = extra.len();
+        out.resize(steps * b * n, 0.0);
+        for (bi, q) in extra.iter().enumerate() {
+            let len = q.len() / n;
+            let first = steps - len;
+            for t in 0..len {
+                let row = (first + t) * b + bi;
+                out[row * n..(row + 1) * n].copy_from_slice(&q[t * n..(t + 1) * n]);
+            }
+        }
+    } else {
+        out.extend(extra.iter().flat_map(|q| &q[q.len() - n..]));
+    }
+}
+
+/// The loss of one group of units (all prefixes, or all later windows) with its gradient
+/// left fresh in the learner's gradient buffer: the cross-entropy to the expert's labels or
+/// distributions, plus `state_weight` times the state head's squared error when the dataset
+/// holds privileged features. Returns the statistics and the number of trained decisions.
 fn group_loss(
     learner: &mut LstmPolicy,
     mode: HistoryLen,
     dataset: &Dataset,
     units: &[Unit],
     prefixes: bool,
+    state_weight: f32,
     s: &mut BcScratch,
 ) -> (CeStats, usize) {
     let width = dataset.width();
@@ -754,12 +854,7 @@ fn group_loss(
     let padded = write_batch(&rows, width, steps, &mut s.x, &mut s.masks);
     let input = SeqInput { x: &s.x, steps, batch: b, init: None, masks: padded.then_some(&s.masks[..]) };
     s.targets.clear();
-    let n_actions = dataset.distribution_width();
-    let soft: Vec<&[f32]> = match n_actions {
-        Some(_) => units.iter().map(|&u| dataset.window_distributions(mode, u).unwrap_or(&[])).collect(),
-        None => Vec::new(),
-    };
-    if prefixes {
+    let decisions = if prefixes {
         // Every real step is a trained decision; left-padded rows carry weight 0 (and any
         // valid target).
         s.targets.resize(steps * b, 0);
@@ -774,40 +869,36 @@ fn group_loss(
             }
             decisions += labels.len();
         }
-        let stats = match n_actions {
-            Some(n) => {
-                // Padded rows keep a zero target; their weight is 0.
-                s.soft.clear();
-                s.soft.resize(steps * b * n, 0.0);
-                for (bi, (q, (_, labels))) in soft.iter().zip(&windows).enumerate() {
-                    let first = steps - labels.len();
-                    for t in 0..labels.len() {
-                        let row = (first + t) * b + bi;
-                        s.soft[row * n..(row + 1) * n].copy_from_slice(&q[t * n..(t + 1) * n]);
-                    }
-                }
-                learner.bc_soft_loss_and_grad(&input, HeadRows::All, &s.targets, &s.soft, Some(&s.weights))
-            }
-            None => learner.bc_loss_and_grad(&input, HeadRows::All, &s.targets, Some(&s.weights)),
-        };
-        (stats, decisions)
+        decisions
     } else {
         s.targets.extend(windows.iter().map(|(_, l)| l[l.len() - 1] as usize));
-        let stats = match n_actions {
-            Some(n) => {
-                s.soft.clear();
-                s.soft.extend(soft.iter().flat_map(|q| &q[q.len() - n..]));
-                learner.bc_soft_loss_and_grad(&input, HeadRows::Last, &s.targets, &s.soft, None)
-            }
-            None => learner.bc_loss_and_grad(&input, HeadRows::Last, &s.targets, None),
-        };
-        (stats, b)
+        b
+    };
+    if let Some(n) = dataset.distribution_width() {
+        let q: Vec<&[f32]> =
+            units.iter().map(|&u| dataset.window_distributions(mode, u).unwrap_or(&[])).collect();
+        extra_rows(&q, n, steps, prefixes, &mut s.soft);
     }
+    let predict = dataset.privileged_width().filter(|_| state_weight > 0.0);
+    if let Some(n) = predict {
+        let p: Vec<&[f32]> =
+            units.iter().map(|&u| dataset.window_privileged(mode, u).unwrap_or(&[])).collect();
+        extra_rows(&p, n, steps, prefixes, &mut s.state);
+    }
+    let targets = BcTargets {
+        labels: &s.targets,
+        probs: dataset.distribution_width().map(|_| &s.soft[..]),
+        weights: prefixes.then_some(&s.weights[..]),
+        state: predict.map(|_| (&s.state[..], state_weight)),
+    };
+    let rows = if prefixes { HeadRows::All } else { HeadRows::Last };
+    let (stats, _) = learner.bc_loss_and_grad_with(&input, rows, targets);
+    (stats, decisions)
 }
 
 /// One cross-entropy update of the learner on the minibatch `units` (see [`Unit`]): the
 /// mean over every trained decision, clipped to `max_grad_norm` (0: no clip) and applied with
-/// `adam`.
+/// `adam`. (It trains no state head; [`Dagger`] adds that loss when its config asks.)
 ///
 /// # Panics
 /// If `units` is empty or holds a unit the dataset does not have.
@@ -820,7 +911,7 @@ pub fn bc_update(
     units: &[Unit],
     scratch: &mut BcScratch,
 ) -> Result<BcStats> {
-    bc_step(learner, adam, max_grad_norm, mode, dataset, units, scratch, None)
+    bc_step(learner, adam, max_grad_norm, mode, dataset, units, 0.0, scratch, None)
 }
 
 /// [`bc_update`], lapping `clock` after the passes ([`Phase::Update`]) and after the
@@ -833,6 +924,7 @@ fn bc_step(
     mode: HistoryLen,
     dataset: &Dataset,
     units: &[Unit],
+    state_weight: f32,
     scratch: &mut BcScratch,
     mut clock: Option<&mut PhaseClock>,
 ) -> Result<BcStats> {
@@ -843,14 +935,14 @@ fn bc_step(
     // gradient of the mean over all trained decisions).
     let mut parts = Vec::with_capacity(2);
     if !prefixes.is_empty() {
-        parts.push(group_loss(learner, mode, dataset, &prefixes, true, scratch));
+        parts.push(group_loss(learner, mode, dataset, &prefixes, true, state_weight, scratch));
         if !later.is_empty() {
             scratch.grads.clear();
             scratch.grads.extend_from_slice(learner.net().grads().as_slice());
         }
     }
     if !later.is_empty() {
-        parts.push(group_loss(learner, mode, dataset, &later, false, scratch));
+        parts.push(group_loss(learner, mode, dataset, &later, false, state_weight, scratch));
     }
     let decisions: usize = parts.iter().map(|p| p.1).sum();
     let total = decisions as f64;
@@ -1061,7 +1153,12 @@ where
             )));
         }
         let shape = config.shape(spec.obs_dim, spec.n_actions);
-        let learner = LstmPolicy::new(&shape, &mut seed::rng(root, &[seed::streams::INIT]), Backend::Auto)?;
+        let mut init = seed::rng(root, &[seed::streams::INIT]);
+        let learner = if config.state_prediction > 0.0 {
+            LstmPolicy::with_state_head(&shape, envs[0].privileged_dim(), &mut init, Backend::Auto)?
+        } else {
+            LstmPolicy::new(&shape, &mut init, Backend::Auto)?
+        };
         let adam = Adam::new(
             AdamConfig { lr: config.lr, ..AdamConfig::default() },
             learner.net().params().as_slice().len(),
@@ -1209,6 +1306,8 @@ where
         let soft = self.config.targets == Targets::Distribution;
         let mut probs: Vec<f32> = Vec::new();
         let mut episode_probs: Vec<Vec<f32>> = vec![Vec::new(); n];
+        let predict_state = self.config.state_prediction > 0.0;
+        let mut episode_privileged: Vec<Vec<f32>> = vec![Vec::new(); n];
         while !active.is_empty() {
             // The expert labels the state every running episode is in.
             let states: Vec<(&E, &E::Obs)> = active.iter().map(|&j| (&self.envs[j], &obs[j])).collect();
@@ -1224,6 +1323,14 @@ where
                 }
             } else {
                 self.expert.label(&states, &mut labels)?;
+            }
+            if predict_state {
+                for &j in &active {
+                    let env = &self.envs[j];
+                    let at = episode_privileged[j].len();
+                    episode_privileged[j].resize(at + env.privileged_dim(), 0.0);
+                    env.write_privileged(&mut episode_privileged[j][at..]);
+                }
             }
             drop(states);
             // The mixture's coin, one per running episode and step.
@@ -1282,11 +1389,9 @@ where
                     let len = rec.labels.len();
                     let rows = &memories[j].history().steps()[..len * self.dataset.width()];
                     let labels: Vec<u32> = rec.labels.iter().map(|&a| a as u32).collect();
-                    if soft {
-                        self.dataset.push_with_distributions(rows, &labels, &episode_probs[j]);
-                    } else {
-                        self.dataset.push(rows, &labels);
-                    }
+                    let probs = soft.then_some(&episode_probs[j][..]);
+                    let privileged = predict_state.then_some(&episode_privileged[j][..]);
+                    self.dataset.push_with(rows, &labels, probs, privileged);
                     self.sums.episodes += 1;
                     self.sums.successes += u64::from(rec.success());
                     self.sums.lengths += len as u64;
@@ -1334,6 +1439,7 @@ where
                 mode,
                 &self.dataset,
                 &batch,
+                self.config.state_prediction,
                 &mut self.bc_scratch,
                 Some(&mut self.clock),
             )?;
@@ -1494,6 +1600,9 @@ where
         if let Some(n) = d.distribution_width() {
             ck.put_tensor(&format!("{PREFIX}/dataset/probs"), &[d.len(), n], &d.probs);
         }
+        if let Some(n) = d.privileged_width() {
+            ck.put_tensor(&format!("{PREFIX}/dataset/privileged"), &[d.len(), n], &d.privileged);
+        }
         let c = &mut ck.manifest.counters;
         c.insert("env_steps".into(), self.env_steps);
         c.insert(format!("{PREFIX}/iteration"), self.iteration);
@@ -1551,14 +1660,21 @@ where
         }
         let (_, labels) = ck.tensor(&format!("{PREFIX}/dataset/labels"))?;
         let (_, lengths) = ck.tensor(&format!("{PREFIX}/dataset/lengths"))?;
-        let probs = Dataset::checkpoint_distributions(ck)?;
+        let probs = Dataset::checkpoint_extra(ck, "probs")?;
         if probs.is_some() != (self.config.targets == Targets::Distribution) {
             return Err(AgentsError::IncompatibleCheckpoint {
                 what: format!("the dataset's targets are not this config's ({:?})", self.config.targets),
             });
         }
-        let dataset =
+        let privileged = Dataset::checkpoint_extra(ck, "privileged")?;
+        if privileged.is_some() != (self.config.state_prediction > 0.0) {
+            return Err(AgentsError::IncompatibleCheckpoint {
+                what: "the dataset's privileged features do not match dagger.state_prediction".into(),
+            });
+        }
+        let mut dataset =
             Dataset::from_parts(self.dataset.width(), steps, &labels, &lengths, probs, self.n_actions)?;
+        dataset.set_privileged(privileged)?;
         let explore = ck.rng(&format!("{PREFIX}/explore"))?;
         let act = ck.rng(&format!("{PREFIX}/act"))?;
         let batch = ck.rng(&format!("{PREFIX}/batch"))?;

@@ -88,7 +88,9 @@ pub mod trainer;
 
 pub use checkpoint::{Checkpoint, Manifest};
 pub use error::{AgentsError, Result};
-pub use models::{ActorCritic, LstmPolicy, LstmQNet, MlpActorCritic, MlpShape, RecurrentShape, SeqInput};
+pub use models::{
+    ActorCritic, BcTargets, LstmPolicy, LstmQNet, MlpActorCritic, MlpShape, RecurrentShape, SeqInput,
+};
 pub use optim::{Adam, AdamConfig, Optimizer, RmsProp, RmsPropConfig, Shared, clip_grad_norm};
 pub use params::{Grads, Params};
 pub use trainer::{EvalStats, Features, Trainer};

@@ -284,6 +284,47 @@ pub fn soft_cross_entropy(
     CeStats { loss: (loss / total) as f32, accuracy: (correct / total) as f32 }
 }
 
+/// The squared error of `pred` against `targets` (both `rows × width`), summed over a row's
+/// features and averaged over rows with `weights` (`None`: all 1). Writes
+/// `coef · d loss / d pred = coef · 2 w (p − t) / Σw` and returns the loss (without `coef`).
+/// Its minimiser over any distribution of targets for one input is their mean: for a one-hot
+/// hidden state, the belief.
+///
+/// # Panics
+/// On mismatched lengths or weights that sum to zero or less.
+pub fn squared_error(
+    pred: &[f32],
+    targets: &[f32],
+    width: usize,
+    weights: Option<&[f32]>,
+    coef: f32,
+    dpred: &mut [f32],
+) -> f32 {
+    let rows = pred.len().checked_div(width).unwrap_or(0);
+    check_rows("squared_error pred", pred.len(), rows, width);
+    check_rows("squared_error targets", targets.len(), rows, width);
+    check_rows("squared_error dpred", dpred.len(), rows, width);
+    if let Some(w) = weights {
+        assert_eq!(w.len(), rows, "one weight per row");
+    }
+    if rows == 0 {
+        return 0.0;
+    }
+    let total: f64 = weights.map_or(rows as f64, |w| w.iter().map(|&x| f64::from(x)).sum());
+    assert!(total > 0.0, "squared_error: the weights sum to {total}");
+    let mut loss = 0.0f64;
+    for i in 0..rows {
+        let w = weights.map_or(1.0, |w| f64::from(w[i]));
+        let range = i * width..(i + 1) * width;
+        for ((d, &p), &t) in dpred[range.clone()].iter_mut().zip(&pred[range.clone()]).zip(&targets[range]) {
+            let e = f64::from(p) - f64::from(t);
+            loss += w * e * e;
+            *d = (f64::from(coef) * 2.0 * w * e / total) as f32;
+        }
+    }
+    (loss / total) as f32
+}
+
 /// Huber loss of `Q(s_i, a_i)` against `targets` (constants), threshold `delta`
 /// (`F.huber_loss`: `½x²` inside `|x| ≤ δ`, `δ(|x| − ½δ)` outside), weighted mean over rows.
 /// Writes `d loss / d Q` into `dq` (non-zero only at the taken actions).
@@ -386,6 +427,20 @@ mod tests {
         let s = huber_td(&q, 2, &[1, 0], &[0.0, 0.0], 1.0, Some(&[1.0, 0.0]), &mut dq);
         assert!((s.loss - 0.125).abs() < 1e-7);
         assert_eq!(dq, [0.0, 0.5, 0.0, 0.0]);
+    }
+
+    #[test]
+    fn squared_error_is_the_weighted_mean_row_error_and_its_gradient() {
+        let pred = [0.5f32, 0.5, 0.0, 1.0];
+        let t = [1.0f32, 0.0, 0.0, 1.0];
+        let mut d = [0.0f32; 4];
+        let l = squared_error(&pred, &t, 2, Some(&[1.0, 3.0]), 0.5, &mut d);
+        // Row 0 errs by 0.25 + 0.25, row 1 not at all: (1 · 0.5 + 3 · 0) / 4.
+        assert!((l - 0.125).abs() < 1e-7);
+        let want = [0.5 * 2.0 * -0.5 / 4.0, 0.5 * 2.0 * 0.5 / 4.0, 0.0, 0.0];
+        for (a, b) in d.iter().zip(want) {
+            assert!((a - b).abs() < 1e-7, "{d:?}");
+        }
     }
 
     #[test]

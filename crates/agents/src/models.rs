@@ -305,6 +305,27 @@ impl LstmPolicy {
         self.net.seq_output(0)
     }
 
+    /// A policy with a second head that predicts the `state_dim` privileged features of the
+    /// state from the LSTM state (trained by [`LstmPolicy::bc_loss_and_grad_with`]); acting
+    /// reads the policy head only, and a policy loaded without the second head
+    /// ([`RecurrentShape::policy_net`]) reads the same parameters by name.
+    pub fn with_state_head(
+        shape: &RecurrentShape,
+        state_dim: usize,
+        rng: &mut Pcg64,
+        backend: Backend,
+    ) -> Result<Self> {
+        let mut config = shape.policy_net();
+        config.heads.push(HeadConfig {
+            name: STATE_HEAD.into(),
+            hidden: shape.head_hidden.clone(),
+            d_out: state_dim,
+            out_gain: 1.0,
+        });
+        let net = RecurrentNet::new(config, rng, backend)?;
+        Ok(Self { net, n_actions: shape.n_actions, dlogits: Vec::new() })
+    }
+
     /// Cross-entropy against `targets` (`B` labels for [`HeadRows::Last`], `T·B` for
     /// [`HeadRows::All`]), optionally weighted; gradients left in `net().grads()`.
     ///
@@ -317,14 +338,12 @@ impl LstmPolicy {
         targets: &[usize],
         weights: Option<&[f32]>,
     ) -> CeStats {
-        let n = targets_len(input, rows);
-        assert_eq!(targets.len(), n, "BC: {} targets for {n} rows", targets.len());
-        self.net.forward_seq(input.x, input.steps, input.batch, input.init, input.masks, rows);
-        self.dlogits.resize(n * self.n_actions, 0.0);
-        let stats =
-            loss::cross_entropy(self.net.seq_output(0), self.n_actions, targets, weights, &mut self.dlogits);
-        self.net.backward_seq_fresh(&[Some(&self.dlogits)]);
-        stats
+        self.bc_loss_and_grad_with(
+            input,
+            rows,
+            BcTargets { labels: targets, probs: None, weights, state: None },
+        )
+        .0
     }
 
     /// [`LstmPolicy::bc_loss_and_grad`] against target distributions `probs` (one row of
@@ -340,15 +359,71 @@ impl LstmPolicy {
         probs: &[f32],
         weights: Option<&[f32]>,
     ) -> CeStats {
+        self.bc_loss_and_grad_with(
+            input,
+            rows,
+            BcTargets { labels, probs: Some(probs), weights, state: None },
+        )
+        .0
+    }
+
+    /// The behaviour-cloning loss of [`BcTargets`] and its gradient, left in `net().grads()`:
+    /// the cross-entropy to the labels or distributions, plus, with `state`, its weight times
+    /// the squared error of the state head ([`loss::squared_error`]). Returns the
+    /// cross-entropy's statistics and the squared error (0 without `state`).
+    ///
+    /// # Panics
+    /// If a target does not match `rows`, or `state` is given to a net without a state head.
+    pub fn bc_loss_and_grad_with(
+        &mut self,
+        input: &SeqInput<'_>,
+        rows: HeadRows,
+        t: BcTargets<'_>,
+    ) -> (CeStats, f32) {
         let n = targets_len(input, rows);
-        assert_eq!(labels.len(), n, "BC: {} labels for {n} rows", labels.len());
+        assert_eq!(t.labels.len(), n, "BC: {} labels for {n} rows", t.labels.len());
         self.net.forward_seq(input.x, input.steps, input.batch, input.init, input.masks, rows);
         self.dlogits.resize(n * self.n_actions, 0.0);
         let out = self.net.seq_output(0);
-        let stats = loss::soft_cross_entropy(out, self.n_actions, probs, labels, weights, &mut self.dlogits);
-        self.net.backward_seq_fresh(&[Some(&self.dlogits)]);
-        stats
+        let stats = match t.probs {
+            Some(q) => {
+                loss::soft_cross_entropy(out, self.n_actions, q, t.labels, t.weights, &mut self.dlogits)
+            }
+            None => loss::cross_entropy(out, self.n_actions, t.labels, t.weights, &mut self.dlogits),
+        };
+        let mut d_heads: Vec<Option<&[f32]>> = vec![None; self.net.heads().len()];
+        d_heads[0] = Some(&self.dlogits);
+        let mut dstate = Vec::new();
+        let mut state_loss = 0.0;
+        if let Some((targets, coef)) = t.state {
+            let Some(head) = self.net.head_index(STATE_HEAD) else {
+                panic!("a state target for a policy without a state head");
+            };
+            let width = self.net.heads()[head].d_out();
+            dstate.resize(n * width, 0.0);
+            state_loss =
+                loss::squared_error(self.net.seq_output(head), targets, width, t.weights, coef, &mut dstate);
+            d_heads[head] = Some(&dstate);
+        }
+        self.net.backward_seq_fresh(&d_heads);
+        (stats, state_loss)
     }
+}
+
+/// The name of [`LstmPolicy::with_state_head`]'s second head.
+pub const STATE_HEAD: &str = "state";
+
+/// What [`LstmPolicy::bc_loss_and_grad_with`] trains towards, one row per trained decision.
+#[derive(Clone, Copy, Debug)]
+pub struct BcTargets<'a> {
+    /// The expert's actions (the hard targets, and what the accuracy is scored against).
+    pub labels: &'a [usize],
+    /// The expert's action distributions (`n_actions` per row), trained instead of the labels.
+    pub probs: Option<&'a [f32]>,
+    /// Per-row weights (`None`: all 1).
+    pub weights: Option<&'a [f32]>,
+    /// The privileged features of each decision's state and the weight of their prediction.
+    pub state: Option<(&'a [f32], f32)>,
 }
 
 /// LSTM → Q MLP (DRQN).

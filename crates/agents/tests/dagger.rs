@@ -546,3 +546,86 @@ fn a_checkpoint_with_distributions_resumes_exactly_and_a_hard_label_run_refuses_
     let mut hard = make(DaggerConfig { targets: Targets::Action, ..config });
     assert!(hard.restore(&Checkpoint::from_bytes(&bytes).unwrap()).is_err());
 }
+
+/// The state head's prediction at every decision of `episode` of the learner's dataset,
+/// read through the window the learner reads there.
+fn state_predictions(t: &Dagger<CueRecall, CueExpert>, episode: usize, window: usize) -> Vec<Vec<f32>> {
+    let mut net = t.learner().net().clone();
+    let head = net.head_index(agents::models::STATE_HEAD).unwrap();
+    let d = t.dataset();
+    let (rows, labels) = d.episode(episode);
+    let width = d.width();
+    (0..labels.len())
+        .map(|end| {
+            let start = (end + 1).saturating_sub(window);
+            let steps = end + 1 - start;
+            net.forward_seq(&rows[start * width..(end + 1) * width], steps, 1, None, None, HeadRows::Last);
+            net.seq_output(head).to_vec()
+        })
+        .collect()
+}
+
+#[test]
+fn the_state_head_learns_the_posterior_mean_of_the_privileged_features() {
+    // With a 3-step window the cue is in view for the first 3 decisions only. The state head
+    // is trained on the true cue (one-hot) at every step, so its best prediction is the cue
+    // while the window shows it and the prior (1/4 each) once it has left the window.
+    let config = DaggerConfig { state_prediction: 1.0, ..small(HistoryLen::Window(3)) };
+    let mut t = trainer(config, 2);
+    for _ in 0..30 {
+        t.iterate().unwrap();
+    }
+    assert_eq!(t.dataset().privileged_width(), Some(N_CUES + 1));
+    let (mut seen, mut unseen) = (Vec::new(), Vec::new());
+    for e in 0..40 {
+        let whole = agents::dagger::Unit { episode: e as u32, end: (DELAY + 1) as u32 };
+        let privileged = t.dataset().window_privileged(HistoryLen::Full, whole).unwrap();
+        let cue = privileged[..N_CUES].iter().position(|&v| v == 1.0).unwrap();
+        for (step, p) in state_predictions(&t, e, 3).iter().enumerate() {
+            if step < 3 {
+                seen.push(f64::from(p[cue]));
+            } else {
+                unseen.push(f64::from(p[cue]));
+            }
+        }
+    }
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+    assert!(mean(&seen) > 0.9, "the cue in view is predicted at {:.3}", mean(&seen));
+    assert!((mean(&unseen) - 0.25).abs() < 0.05, "the cue out of view is predicted at {:.3}", mean(&unseen));
+}
+
+#[test]
+fn a_checkpoint_with_privileged_features_resumes_exactly_and_the_policy_reads_without_the_head() {
+    let config = DaggerConfig { state_prediction: 0.5, ..small(HistoryLen::Window(16)) };
+    let mut straight = trainer(config.clone(), 6);
+    for _ in 0..3 {
+        straight.iterate().unwrap();
+    }
+    let mut first = trainer(config.clone(), 6);
+    for _ in 0..2 {
+        first.iterate().unwrap();
+    }
+    let bytes = first.checkpoint().unwrap().to_bytes().unwrap();
+    let mut resumed = trainer(config.clone(), 6);
+    resumed.restore(&Checkpoint::from_bytes(&bytes).unwrap()).unwrap();
+    resumed.iterate().unwrap();
+    assert_eq!(policy_bits(&resumed), policy_bits(&straight));
+    assert_eq!(resumed.dataset(), straight.dataset());
+    let mut without = trainer(DaggerConfig { state_prediction: 0.0, ..config }, 6);
+    assert!(without.restore(&Checkpoint::from_bytes(&bytes).unwrap()).is_err());
+    // A policy of the plain shape reads the learner's policy parameters by name and acts
+    // exactly as the learner with its state head does.
+    let ck = straight.checkpoint().unwrap();
+    let shape = small(HistoryLen::Window(16)).shape(N_CUES + 1, N_CUES);
+    let mut plain =
+        LstmPolicy::new(&shape, &mut rl_core::seed::rng_from_seed(0), agents::kernels::Backend::Auto)
+            .unwrap();
+    ck.load_params(&format!("{}/learner", agents::dagger::PREFIX), plain.net_mut().params_mut()).unwrap();
+    let mut with_head = straight.learner().clone();
+    let (rows, labels) = straight.dataset().episode(0);
+    let input = SeqInput { x: rows, steps: labels.len(), batch: 1, init: None, masks: None };
+    assert_eq!(
+        plain.logits(&input, HeadRows::All).to_vec(),
+        with_head.logits(&input, HeadRows::All).to_vec()
+    );
+}
