@@ -310,6 +310,32 @@ pub struct FileDaggerConfig {
     pub pomdp: PomdpFileConfig,
     /// DAgger's hyperparameters.
     pub dagger: DaggerConfig,
+    /// What the learner reads: the history (the paper's learner), or the exact belief (an
+    /// ablation).
+    #[serde(skip_serializing_if = "LearnerInput::is_history")]
+    pub learner_input: LearnerInput,
+}
+
+/// What the file DAgger's learner reads at each step.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum LearnerInput {
+    /// The observation and the previous action: the paper's learner.
+    #[default]
+    History,
+    /// The exact belief, as its observation: what the POMDP expert reads. An ablation, not a
+    /// POMDP policy of its own kind. The learner's gap to the expert is then imitation's
+    /// alone, and the history learner's gap beyond it is what rebuilding the belief from
+    /// the history costs.
+    Belief,
+}
+
+impl LearnerInput {
+    /// Whether this is the default, left out of a serialised config (so configs written
+    /// before the field existed keep their hash).
+    pub fn is_history(&self) -> bool {
+        *self == LearnerInput::History
+    }
 }
 
 impl Default for FileDaggerConfig {
@@ -332,6 +358,7 @@ impl Default for FileDaggerConfig {
                 lr_final_frac: 0.1,
                 ..DaggerConfig::default()
             },
+            learner_input: LearnerInput::History,
         }
     }
 }
@@ -422,7 +449,83 @@ fn dagger(c: &FileDaggerConfig, seed: u64, run: Option<ExpertRun<'_>>) -> Result
     let run = run.context("DAgger imitates an expert run: pass --expert RUN_DIR")?;
     let model = c.pomdp.load()?;
     let expert = load_expert(run, &model, &c.pomdp)?;
-    Ok(Box::new(Dagger::new(c.dagger.clone(), seed, c.pomdp.factory(model)?, expert)?))
+    let make = c.pomdp.factory(model)?;
+    Ok(match c.learner_input {
+        LearnerInput::History => Box::new(Dagger::new(c.dagger.clone(), seed, make, expert)?),
+        LearnerInput::Belief => {
+            let make: EnvFactory<BeliefView> = Box::new(move || BeliefView(make()));
+            Box::new(Dagger::new(c.dagger.clone(), seed, make, expert)?)
+        }
+    })
+}
+
+/// The belief as an observation ([`LearnerInput::Belief`]).
+#[derive(Clone, Debug, PartialEq)]
+pub struct BeliefObs(Vec<f32>);
+
+impl rl_core::Observation for BeliefObs {
+    fn write_features(&self, out: &mut [f32]) {
+        out.copy_from_slice(&self.0);
+    }
+}
+
+/// A file's environment whose observation is its exact belief ([`LearnerInput::Belief`]);
+/// its rewards, episodes and privileged state are the file's.
+#[derive(Debug)]
+pub struct BeliefView(PomdpEnv);
+
+impl BeliefView {
+    fn observe(&self) -> BeliefObs {
+        let mut b = vec![0.0; self.0.model().n_states()];
+        self.0.write_belief(&mut b);
+        BeliefObs(b)
+    }
+}
+
+impl Env for BeliefView {
+    type Obs = BeliefObs;
+    type Error = PomdpEnvError;
+    fn spec(&self) -> EnvSpec {
+        EnvSpec { obs_dim: self.0.model().n_states(), ..self.0.spec() }
+    }
+    fn reset(&mut self, seed: Option<u64>) -> Result<BeliefObs, PomdpEnvError> {
+        self.0.reset(seed)?;
+        Ok(self.observe())
+    }
+    fn step(&mut self, action: usize) -> Result<Step<BeliefObs>, PomdpEnvError> {
+        let step = self.0.step(action)?;
+        Ok(Step {
+            obs: self.observe(),
+            reward: step.reward,
+            terminated: step.terminated,
+            truncated: step.truncated,
+        })
+    }
+    fn discount(&self) -> Option<f64> {
+        self.0.discount()
+    }
+    fn discounted_return(&self) -> Option<f64> {
+        Some(self.0.discounted_return())
+    }
+}
+
+impl Privileged for BeliefView {
+    fn privileged_dim(&self) -> usize {
+        self.0.privileged_dim()
+    }
+    fn write_privileged(&self, out: &mut [f32]) {
+        self.0.write_privileged(out);
+    }
+}
+
+impl Features<BeliefView> for FileFeatures {
+    fn dim(&self, env: &BeliefView) -> usize {
+        Features::<PomdpEnv>::dim(self, &env.0)
+    }
+    fn write(&self, env: &BeliefView, _obs: &BeliefObs, out: &mut [f32]) {
+        // What an expert reads comes from the environment, not from the observation.
+        Features::<PomdpEnv>::write(self, &env.0, &PomdpObs(None), out);
+    }
 }
 
 const POMDP_FILE: PolicySpec = PolicySpec::OtherDomain {
@@ -687,6 +790,27 @@ mod tests {
         assert!(model_file_arg("tiger.pomdp").is_err(), "a domain without the pomdp: prefix");
         assert!(model_file_arg("pomdp:/no/such/file.pomdp").is_err());
         std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn the_belief_view_observes_the_belief_and_keeps_the_files_episode() {
+        use rl_core::Observation;
+        let model = Arc::new(PomdpModel::parse(&tiger_text()).unwrap());
+        let mut plain = PomdpEnv::new(model.clone(), 10).unwrap();
+        let mut view = BeliefView(PomdpEnv::new(model, 10).unwrap());
+        assert_eq!(view.spec().obs_dim, 2);
+        let (mut feats, mut belief) = (vec![f32::NAN; 2], vec![f32::NAN; 2]);
+        plain.reset(Some(7)).unwrap();
+        let mut obs = view.reset(Some(7)).unwrap();
+        for (t, action) in [0usize, 0, 0, 1, 0, 0, 2].into_iter().enumerate() {
+            obs.write_features(&mut feats);
+            plain.write_belief(&mut belief);
+            assert_eq!(feats, belief, "step {t}");
+            let (a, b) = (plain.step(action).unwrap(), view.step(action).unwrap());
+            assert_eq!((a.reward, a.terminated, a.truncated), (b.reward, b.terminated, b.truncated));
+            obs = b.obs;
+        }
+        assert_eq!(plain.discounted_return(), view.discounted_return().unwrap());
     }
 
     #[test]

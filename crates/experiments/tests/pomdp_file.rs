@@ -77,6 +77,31 @@ fn the_file_agents_train_imitate_and_report_the_discounted_return() {
             discounted(&l);
         }
     }
+    // The ablation whose learner reads the belief instead of the history trains from the
+    // same expert and records what it read.
+    let belief_cfg = write(
+        &d,
+        "belief.json",
+        &DAGGER.replace("\"dagger\":", "\"learner_input\": \"belief\",\n  \"dagger\":"),
+    );
+    let l = d.join("belief-learner");
+    ok(run(&[
+        "train",
+        "--agent",
+        "file-dagger-pomdp",
+        "--config",
+        &belief_cfg,
+        "--domain",
+        &domain,
+        "--expert",
+        d.join("file-pomdp-expert").to_str().unwrap(),
+        "--out",
+        l.to_str().unwrap(),
+    ]));
+    let config: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(l.join("config.json")).unwrap()).unwrap();
+    assert_eq!(config["learner_input"], "belief");
+    discounted(&l);
     // A row that does not sum to 1 is refused with its line, and no run directory is made.
     let bad = write(
         &d,
