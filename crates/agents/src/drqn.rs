@@ -159,6 +159,12 @@ pub struct DrqnConfig {
     pub validation_every: u64,
     /// Greedy episodes per validation.
     pub validation_episodes: u64,
+    /// The range `[lo, hi]` every episode's return lies in, if the domain knows it: each TD
+    /// target is clipped into it, so bootstrapped values cannot run away beyond what any
+    /// policy can score (`None`: no clip, as in H&S and DQN). Ours; Finger's returns are 0 or
+    /// 1.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub value_range: Option<[f32; 2]>,
 }
 
 impl Default for DrqnConfig {
@@ -190,6 +196,7 @@ impl Default for DrqnConfig {
             eval_epsilon: 0.05,
             validation_every: 0,
             validation_episodes: 500,
+            value_range: None,
         }
     }
 }
@@ -241,6 +248,11 @@ impl DrqnConfig {
         }
         if let Some(i) = self.q_hidden.iter().position(|&w| w == 0) {
             return Err(invalid(format!("drqn.q_hidden[{i}] must be at least 1 (got 0)")));
+        }
+        if let Some([lo, hi]) = self.value_range
+            && !(lo.is_finite() && hi.is_finite() && lo <= hi)
+        {
+            return Err(invalid(format!("drqn.value_range must be finite with lo <= hi (got [{lo}, {hi}])")));
         }
         if !(self.gamma.is_finite() && (0.0..=1.0).contains(&self.gamma)) {
             return Err(invalid(format!("drqn.gamma must be in [0, 1] (got {})", self.gamma)));
@@ -789,6 +801,11 @@ where
             self.config.gamma,
             &mut b.targets[..n],
         );
+        if let Some([lo, hi]) = self.config.value_range {
+            for y in &mut b.targets[..n] {
+                *y = y.clamp(lo, hi);
+            }
+        }
     }
 
     /// The weighted Huber loss of the online network's last forward pass against the batch's

@@ -417,3 +417,35 @@ fn validation_changes_nothing_in_training() {
     assert_eq!(params(a.online()), params(b.online()));
     assert_eq!(params(a.target()), params(b.target()));
 }
+
+#[test]
+fn a_value_range_clips_every_target_into_it() {
+    let range = [0.0f32, 0.05];
+    let config = DrqnConfig {
+        target_update_every: u64::MAX,
+        gamma: 0.9,
+        value_range: Some(range),
+        ..small(HistoryLen::Window(16))
+    };
+    let mut t = recall_trainer(config, 4);
+    t.train_until(2_000, &mut |_| {}).unwrap();
+    let (mut online, mut target) = (t.online().clone(), t.target().clone());
+    let b = t.peek_batch();
+    let width = 5 + 4;
+    let mut clipped = 0;
+    for j in 0..b.batch {
+        let seq = b.sequence(j);
+        for k in 0..b.lens[j] - 1 {
+            let r = k * b.batch + j;
+            let prefix = &seq[..(k + 2) * width];
+            let q_on = q_of(&mut online, prefix, width);
+            let q_tg = q_of(&mut target, prefix, width);
+            let raw = if b.terminal[r] { b.rewards[r] } else { b.rewards[r] + 0.9 * q_tg[argmax(&q_on)] };
+            let want = raw.clamp(range[0], range[1]);
+            assert!((b.targets[r] - want).abs() < 1e-5, "row {r}: target {} want {want}", b.targets[r]);
+            clipped += usize::from(raw != want);
+        }
+    }
+    assert!(clipped > 0, "no target fell outside the range, so the clip was not tested");
+    assert!(DrqnConfig { value_range: Some([1.0, 0.0]), ..DrqnConfig::default() }.validate().is_err());
+}
