@@ -35,19 +35,35 @@ def check_belief_layout(belief: object) -> str | None:
     return belief  # type: ignore[return-value]
 
 
-def action_index(action: Any) -> int:
-    """An action as a Python int; refuses floats, bools, strings and arrays of more than one value."""
+def action_index(action: Any, n_actions: int = 4, domain: str = "the Finger domain") -> int:
+    """An action as a Python int in ``0..n_actions``; refuses floats, bools, strings and arrays
+    of more than one value. ``domain`` names what has the actions, for the message."""
     if isinstance(action, (bool, np.bool_)):
-        raise InvalidActionError(f"action {action!r} is a bool, not an action index 0..4", action=action)
+        raise InvalidActionError(
+            f"action {action!r} is a bool, not an action index 0..{n_actions}", action=action
+        )
     try:
         a = operator.index(action)
     except TypeError:
         raise InvalidActionError(
-            f"action {action!r} is not an integer: the Finger domain has actions 0..4", action=action
+            f"action {action!r} is not an integer: {domain} has actions 0..{n_actions}", action=action
         ) from None
-    if not 0 <= a < 4:
-        raise InvalidActionError(f"action {a} is out of range: the Finger domain has actions 0..4", action=a)
+    if not 0 <= a < n_actions:
+        raise InvalidActionError(f"action {a} is out of range: {domain} has actions 0..{n_actions}", action=a)
     return a
+
+
+def episode_seed(env: gym.Env, seed: int | None) -> int | None:
+    """The seed a single environment's ``reset(seed=seed)`` passes to Rust, Gymnasium's rule:
+    a given seed as an int; ``None`` continues the environment's stream, or, on the first
+    reset of an environment never seeded, draws one from fresh entropy (``env.np_random``,
+    which ``gym.Env.reset`` has just set up). Marks ``env`` as seeded (its ``_seeded`` flag)."""
+    if seed is None and not env._seeded:  # type: ignore[attr-defined]
+        seed = int(env.np_random.integers(0, 2**63))
+    if seed is not None:
+        seed = operator.index(seed)
+        env._seeded = True  # type: ignore[attr-defined]
+    return seed
 
 
 class FingerPOMDPEnv(gym.Env):
@@ -135,12 +151,7 @@ class FingerPOMDPEnv(gym.Env):
                 state = tuple(int(v) for v in options["state"])
                 if len(state) != 4:
                     raise ShapeError(f"options['state'] must be (θ, x_c, x_l, x_r), not {options['state']!r}")
-        if seed is None and not self._seeded:
-            # Gymnasium's rule: an environment never seeded starts from fresh entropy.
-            seed = int(self.np_random.integers(0, 2**63))
-        if seed is not None:
-            seed = operator.index(seed)
-            self._seeded = True
+        seed = episode_seed(self, seed)
         obs, belief = self._outputs()
         outputs = (obs, belief, self._reward, self._terminated, self._truncated, self._bumps)
         if state is None or seed is not None:

@@ -3,7 +3,6 @@ format as a Gymnasium environment, sampled from its model in Rust, with its exac
 
 from __future__ import annotations
 
-import operator
 import os
 from typing import Any, Sequence
 
@@ -15,6 +14,7 @@ from gymnasium.vector.utils import batch_space
 
 from . import _native
 from .errors import InvalidActionError, ShapeError
+from .env import action_index, episode_seed
 from .vector import reset_seeds
 
 DEFAULT_HORIZON = 200
@@ -97,23 +97,13 @@ class PomdpFileEnv(gym.Env):
         super().reset(seed=seed)
         if options:
             raise ValueError(f"unknown reset options {sorted(options)}: this env takes none")
-        if seed is None and not self._seeded:
-            # Gymnasium's rule: an environment never seeded starts from fresh entropy.
-            seed = int(self.np_random.integers(0, 2**63))
-        if seed is not None:
-            seed = operator.index(seed)
-            self._seeded = True
+        seed = episode_seed(self, seed)
         out = self._buffers()
         self._batch.reset(0, seed, *out)
         return self._result(out)
 
     def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
-        if isinstance(action, (bool, np.bool_)):
-            raise InvalidActionError(f"action {action!r} is a bool, not an action index", action=action)
-        try:
-            a = operator.index(action)
-        except TypeError:
-            raise InvalidActionError(f"action {action!r} is not an integer", action=action) from None
+        a = action_index(action, int(self.action_space.n), "this model")
         out = self._buffers()
         self._batch.step(np.array([a], np.int64), *out)
         obs, info = self._result(out)
