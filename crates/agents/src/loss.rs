@@ -200,38 +200,9 @@ pub fn cross_entropy(
     weights: Option<&[f32]>,
     dlogits: &mut [f32],
 ) -> CeStats {
-    let rows = targets.len();
-    check_rows("cross_entropy logits", logits.len(), rows, n_classes);
-    check_rows("cross_entropy dlogits", dlogits.len(), rows, n_classes);
-    if let Some(w) = weights {
-        assert_eq!(w.len(), rows, "one weight per row");
-    }
-    let total: f64 = weights.map_or(rows as f64, |w| w.iter().map(|&x| f64::from(x)).sum());
-    if rows == 0 {
-        return CeStats::default();
-    }
-    assert!(total > 0.0, "cross_entropy: the weights sum to {total}");
-    let mut scratch = RowScratch::new(n_classes);
-    let lp = scratch.get();
-    let (mut loss, mut correct) = (0.0f64, 0.0f64);
-    for i in 0..rows {
-        let w = weights.map_or(1.0, |w| f64::from(w[i]));
-        let z = &logits[i * n_classes..(i + 1) * n_classes];
-        let y = targets[i];
-        assert!(y < n_classes, "target {y} is out of range 0..{n_classes}");
-        log_softmax(z, lp);
-        loss -= w * f64::from(lp[y]);
-        if crate::policy::argmax(z) == Some(y) {
-            correct += w;
-        }
-        let d = &mut dlogits[i * n_classes..(i + 1) * n_classes];
-        for (j, dj) in d.iter_mut().enumerate() {
-            let p = f64::from(lp[j]).exp();
-            let onehot = if j == y { 1.0 } else { 0.0 };
-            *dj = (w * (p - onehot) / total) as f32;
-        }
-    }
-    CeStats { loss: (loss / total) as f32, accuracy: (correct / total) as f32 }
+    cross_entropy_rows("cross_entropy", logits, n_classes, targets, weights, dlogits, |_, y, _| {
+        (ClassTarget::OneHot(y), 0.0)
+    })
 }
 
 /// Cross-entropy of `logits` (`rows × n_classes`) against target distributions `probs`
@@ -250,10 +221,39 @@ pub fn soft_cross_entropy(
     weights: Option<&[f32]>,
     dlogits: &mut [f32],
 ) -> CeStats {
+    check_rows("soft_cross_entropy probs", probs.len(), labels.len(), n_classes);
+    cross_entropy_rows("soft_cross_entropy", logits, n_classes, labels, weights, dlogits, |i, _, lp| {
+        let q = &probs[i * n_classes..(i + 1) * n_classes];
+        let loss = q.iter().zip(lp).map(|(&qj, &lj)| f64::from(qj) * f64::from(lj)).sum::<f64>();
+        (ClassTarget::Distribution(q), loss)
+    })
+}
+
+/// What one row of [`cross_entropy_rows`] is trained towards.
+enum ClassTarget<'a> {
+    /// All probability on one class: the loss term is `log p_y`, read directly.
+    OneHot(usize),
+    /// A distribution: the loss term is `Σ q_j log p_j`, given by the caller.
+    Distribution(&'a [f32]),
+}
+
+/// The row loop of [`cross_entropy`] and [`soft_cross_entropy`]: `target(i, label, log p)`
+/// gives row `i`'s target and, for a distribution, `Σ q_j log p_j`. The weighted mean of the
+/// negative terms is the loss; the gradient is `w (p − q) / Σw`; the accuracy counts rows whose
+/// largest logit is the label.
+#[allow(clippy::too_many_arguments)]
+fn cross_entropy_rows<'a>(
+    what: &str,
+    logits: &[f32],
+    n_classes: usize,
+    labels: &[usize],
+    weights: Option<&[f32]>,
+    dlogits: &mut [f32],
+    target: impl Fn(usize, usize, &[f32]) -> (ClassTarget<'a>, f64),
+) -> CeStats {
     let rows = labels.len();
-    check_rows("soft_cross_entropy logits", logits.len(), rows, n_classes);
-    check_rows("soft_cross_entropy probs", probs.len(), rows, n_classes);
-    check_rows("soft_cross_entropy dlogits", dlogits.len(), rows, n_classes);
+    check_rows(&format!("{what} logits"), logits.len(), rows, n_classes);
+    check_rows(&format!("{what} dlogits"), dlogits.len(), rows, n_classes);
     if let Some(w) = weights {
         assert_eq!(w.len(), rows, "one weight per row");
     }
@@ -261,24 +261,38 @@ pub fn soft_cross_entropy(
     if rows == 0 {
         return CeStats::default();
     }
-    assert!(total > 0.0, "soft_cross_entropy: the weights sum to {total}");
+    assert!(total > 0.0, "{what}: the weights sum to {total}");
     let mut scratch = RowScratch::new(n_classes);
     let lp = scratch.get();
     let (mut loss, mut correct) = (0.0f64, 0.0f64);
     for i in 0..rows {
         let w = weights.map_or(1.0, |w| f64::from(w[i]));
         let z = &logits[i * n_classes..(i + 1) * n_classes];
-        let q = &probs[i * n_classes..(i + 1) * n_classes];
         let y = labels[i];
-        assert!(y < n_classes, "label {y} is out of range 0..{n_classes}");
+        assert!(y < n_classes, "target {y} is out of range 0..{n_classes}");
         log_softmax(z, lp);
-        loss -= w * q.iter().zip(lp.iter()).map(|(&qj, &lj)| f64::from(qj) * f64::from(lj)).sum::<f64>();
+        let (t, term) = target(i, y, lp);
+        loss -= w * match t {
+            ClassTarget::OneHot(y) => f64::from(lp[y]),
+            ClassTarget::Distribution(_) => term,
+        };
         if crate::policy::argmax(z) == Some(y) {
             correct += w;
         }
         let d = &mut dlogits[i * n_classes..(i + 1) * n_classes];
-        for ((dj, &lj), &qj) in d.iter_mut().zip(lp.iter()).zip(q) {
-            *dj = (w * (f64::from(lj).exp() - f64::from(qj)) / total) as f32;
+        for (j, dj) in d.iter_mut().enumerate() {
+            let p = f64::from(lp[j]).exp();
+            let q = match t {
+                ClassTarget::OneHot(y) => {
+                    if j == y {
+                        1.0
+                    } else {
+                        0.0
+                    }
+                }
+                ClassTarget::Distribution(q) => f64::from(q[j]),
+            };
+            *dj = (w * (p - q) / total) as f32;
         }
     }
     CeStats { loss: (loss / total) as f32, accuracy: (correct / total) as f32 }
