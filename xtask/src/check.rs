@@ -440,7 +440,12 @@ mod tests {
         args.domain = "rocksample".to_string();
         reproduce::run(&args).unwrap();
         let found = check_results_dir(&out).unwrap();
-        assert!(found.contains("rocksample.png") && found.contains("6 rows, 2 references"), "{found}");
+        // Every row the domain lists, however many it has.
+        let n = domain_rows("rocksample").unwrap().1.len();
+        assert!(
+            found.contains("rocksample.png") && found.contains(&format!("{n} rows, 2 references")),
+            "{found}"
+        );
         // Finger's files are not written, and the curves carry the return beside the fixed
         // columns.
         assert!(!out.join("fig2.png").exists() && !out.join("fig4.png").exists());
@@ -483,7 +488,8 @@ mod tests {
         reproduce::run(&args).unwrap();
         let dir = out.join("tiger");
         let found = check_results_dir(&dir).unwrap();
-        assert!(found.contains("pomdp.png") && found.contains("6 rows, 2 references"), "{found}");
+        let n = domain_rows("pomdp").unwrap().1.len();
+        assert!(found.contains("pomdp.png") && found.contains(&format!("{n} rows, 2 references")), "{found}");
         let config: serde_json::Value = serde_json::from_str(
             &std::fs::read_to_string(dir.join("runs/file-dagger-mdp__seed0/config.json")).unwrap(),
         )

@@ -6,7 +6,7 @@
 //!   was trained on);
 //! - `dagger-mdp`: the expert is an `mdp-expert` run, queried with the true state;
 //! - `bc-pomdp`: the `dagger-pomdp` learner and schedule with `β = 1` at every iteration
-//!   ([`BetaSchedule::Exponential`] with `p = 1`), so the expert drives every rollout and the
+//!   ([`imitation::Bc`]), so the expert drives every rollout and the
 //!   learner is fitted to the expert's own state distribution only (behaviour cloning, the only
 //!   learner of the authors' public code).
 //!
@@ -16,13 +16,14 @@
 //! on. (For `dagger-mdp` the belief is tracked and never read: a few microseconds a step.)
 //!
 //! The learner itself is `agents::dagger`, which never sees either: it reads `History` only.
+//! The trainers are [`imitation`]'s, which every domain's imitation agents share; this module
+//! gives them Finger's environment and experts ([`Imitation`] for [`DaggerRunConfig`]).
 
-use agents::Trainer;
-use agents::dagger::{BetaSchedule, Dagger, DaggerConfig, MlpExpert};
+use agents::dagger::{DaggerConfig, MlpExpert};
 use agents::history::HistoryLen;
 use agents::history_policy::Choice;
-use agents::trainer::Features;
-use anyhow::{Context, Result, ensure};
+use agents::trainer::{EnvFactory, Features};
+use anyhow::Result;
 use belief::BeliefEnv;
 use finger_sim::{FingerObs, N_ACTIONS, OBS_DIM};
 use serde::{Deserialize, Serialize};
@@ -30,6 +31,7 @@ use serde::{Deserialize, Serialize};
 use crate::contract::{AgentConfig, Entry, ExpertRun, PolicySpec, Row, RunConfig};
 use crate::experts::{self, LoadedExpert};
 use crate::finger::FINGER;
+use crate::imitation::{self, Bc, Imitation};
 
 /// The config of `dagger-pomdp` and `dagger-mdp`. The defaults are the recipe of
 /// `configs/full/dagger-mdp.json`; `dagger-pomdp`'s differs only in its budget
@@ -102,48 +104,10 @@ impl AgentConfig for DaggerRunConfig {
     }
 }
 
-/// The config of `bc-pomdp`: `dagger-pomdp`'s, with `β = 1` at every iteration. The defaults
-/// are the recipe of `configs/full/bc-pomdp.json`: `dagger-pomdp`'s ([`DaggerRunConfig::pomdp`]),
-/// but for β.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(transparent)]
-pub struct BcRunConfig(pub DaggerRunConfig);
-
-/// β of behaviour cloning: the expert acts at every step of every iteration.
-const EXPERT_ALWAYS: BetaSchedule = BetaSchedule::Exponential { p: 1.0 };
-
-impl Default for BcRunConfig {
-    fn default() -> Self {
-        let mut c = DaggerRunConfig::pomdp();
-        c.dagger.beta = EXPERT_ALWAYS;
-        BcRunConfig(c)
-    }
-}
-
-impl AgentConfig for BcRunConfig {
-    fn run(&self) -> &RunConfig {
-        self.0.run()
-    }
-    fn run_mut(&mut self) -> &mut RunConfig {
-        self.0.run_mut()
-    }
-    fn validate(&self) -> Result<()> {
-        // What defines the agent is refused rather than silently changed, as the asymmetric
-        // critics refuse another critic.
-        ensure!(
-            self.0.dagger.beta == EXPERT_ALWAYS,
-            "bc-pomdp is DAgger with β = 1: dagger.beta cannot be {:?} (pick dagger-pomdp for a β schedule)",
-            self.0.dagger.beta
-        );
-        self.0.validate()
-    }
-    fn threads(&self) -> usize {
-        self.0.threads()
-    }
-    fn set_history(&mut self, history: HistoryLen) -> Result<()> {
-        self.0.set_history(history)
-    }
-}
+/// The config of `bc-pomdp`: `dagger-pomdp`'s, with `β = 1` at every iteration
+/// ([`imitation::Bc`]). The defaults are the recipe of `configs/full/bc-pomdp.json`:
+/// `dagger-pomdp`'s ([`DaggerRunConfig::pomdp`]), but for β.
+pub type BcRunConfig = Bc<DaggerRunConfig>;
 
 /// A loaded expert's own input encoding, as a feature source of the environment DAgger runs.
 #[derive(Clone, Debug)]
@@ -158,13 +122,24 @@ impl Features<BeliefEnv> for ExpertFeatures {
     }
 }
 
-/// Builds DAgger on the expert run `run` (the entry checked that it holds a run of the agent
-/// this one imitates; what the expert reads comes from that agent's own policy).
-fn build(c: &DaggerRunConfig, seed: u64, run: Option<ExpertRun<'_>>) -> Result<Box<dyn Trainer>> {
-    let run = run.context("DAgger imitates an expert run: pass --expert RUN_DIR")?;
-    let e = LoadedExpert::load(run.dir, run.agent)?;
-    let expert = MlpExpert::new(e.net.clone(), ExpertFeatures(e));
-    Ok(Box::new(Dagger::new(c.dagger.clone(), seed, Box::new(BeliefEnv::new), expert)?))
+impl Imitation for DaggerRunConfig {
+    type Env = BeliefEnv;
+    type Expert = MlpExpert<ExpertFeatures>;
+    fn dagger(&self) -> &DaggerConfig {
+        &self.dagger
+    }
+    fn dagger_mut(&mut self) -> &mut DaggerConfig {
+        &mut self.dagger
+    }
+    fn learner_env(&self) -> Result<EnvFactory<BeliefEnv>> {
+        Ok(Box::new(BeliefEnv::new))
+    }
+    /// The expert of `run` (the entry checked that it holds a run of the agent this one
+    /// imitates; what the expert reads comes from that agent's own policy).
+    fn load_expert(&self, run: ExpertRun<'_>) -> Result<Self::Expert> {
+        let e = LoadedExpert::load(run.dir, run.agent)?;
+        Ok(MlpExpert::new(e.net.clone(), ExpertFeatures(e)))
+    }
 }
 
 fn policy(c: &DaggerRunConfig) -> PolicySpec {
@@ -183,7 +158,7 @@ pub static DAGGER_POMDP: Entry<DaggerRunConfig> = Entry {
     domain: &FINGER,
     expert: Some(&experts::POMDP_EXPERT),
     defaults: DaggerRunConfig::pomdp,
-    build,
+    build: imitation::build,
     policy,
     rows: &[
         Row {
@@ -205,8 +180,8 @@ pub static BC_POMDP: Entry<BcRunConfig> = Entry {
     about: "behaviour cloning: LSTM on 16-step histories fitted to the belief expert's own rollouts, no DAgger (--expert a pomdp-expert run)",
     domain: &FINGER,
     expert: Some(&experts::POMDP_EXPERT),
-    defaults: BcRunConfig::default,
-    build: |c, seed, run| build(&c.0, seed, run),
+    defaults: || Bc::of(DaggerRunConfig::pomdp()),
+    build: imitation::build_bc,
     policy: |c| policy(&c.0),
     rows: &[Row {
         name: "bc-pomdp",
@@ -222,7 +197,7 @@ pub static DAGGER_MDP: Entry<DaggerRunConfig> = Entry {
     domain: &FINGER,
     expert: Some(&experts::MDP_EXPERT),
     defaults: DaggerRunConfig::default,
-    build,
+    build: imitation::build,
     policy,
     rows: &[
         Row {
@@ -237,34 +212,3 @@ pub static DAGGER_MDP: Entry<DaggerRunConfig> = Entry {
         },
     ],
 };
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::contract::Agent;
-
-    #[test]
-    fn behaviour_cloning_is_dagger_pomdp_with_the_expert_always_acting() {
-        let bc = BC_POMDP.resolve(None, "defaults", None).unwrap().json;
-        let dagger = DAGGER_POMDP.resolve(None, "defaults", None).unwrap().json;
-        assert_eq!(bc["dagger"]["beta"], serde_json::json!({"kind": "exponential", "p": 1.0}));
-        // Everything else is DAgger's: the same learner, schedule and budget.
-        let (mut bc_rest, mut dagger_rest) = (bc.clone(), dagger.clone());
-        bc_rest["dagger"]["beta"] = serde_json::Value::Null;
-        dagger_rest["dagger"]["beta"] = serde_json::Value::Null;
-        assert_eq!(bc_rest, dagger_rest);
-        for i in 0..20 {
-            assert_eq!(EXPERT_ALWAYS.beta(i), 1.0);
-        }
-        assert_eq!(BC_POMDP.expert(), DAGGER_POMDP.expert());
-        assert_eq!(BC_POMDP.policy(&bc).unwrap(), DAGGER_POMDP.policy(&dagger).unwrap());
-    }
-
-    #[test]
-    fn behaviour_cloning_refuses_a_beta_schedule_by_name() {
-        let text = r#"{"dagger": {"beta": {"kind": "first_only"}}}"#;
-        let err = BC_POMDP.resolve(Some(text), "bc.json", None).unwrap_err();
-        assert!(format!("{err:#}").contains("dagger.beta"), "{err:#}");
-        assert!(DAGGER_POMDP.resolve(Some(text), "dagger.json", None).is_ok());
-    }
-}

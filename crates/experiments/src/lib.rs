@@ -7,8 +7,9 @@
 //! file IO, which the library crates below it never do.
 //!
 //! The agents sit in layers that import one way: [`contract`] (what an agent and its runs are)
-//! at the bottom, the agent modules ([`experts`], [`dagger`], [`baselines`], [`rocksample`])
-//! that define their entries on it, the list of those entries ([`registry`]), and above it
+//! at the bottom, the imitation agents of every domain ([`imitation`]), the agent modules
+//! ([`experts`], [`dagger`], [`baselines`], [`rocksample`], [`pomdp_file`]) that define their
+//! entries on them, the list of those entries ([`registry`]), and above it
 //! everything that reads the list (training, policies, results, figures). Adding an agent is
 //! described in `docs/extending.md`.
 
@@ -22,6 +23,7 @@ pub mod features;
 pub mod fig4;
 pub mod figures;
 pub mod finger;
+pub mod imitation;
 pub mod policy;
 pub mod pomdp_file;
 pub mod provenance;

@@ -4,7 +4,11 @@
 //! - `file-mdp-expert`: A3C on the true state, one-hot;
 //! - `file-dagger-pomdp` / `file-dagger-mdp`: DAgger to an LSTM learner on observation-action
 //!   histories (16 steps, or `"full"` for the `-full-history` rows), the expert queried on
-//!   every step the learner visits, in the encoding it was trained on.
+//!   every step the learner visits, in the encoding it was trained on;
+//! - `file-bc-pomdp`: behaviour cloning from the POMDP expert (DAgger with β = 1).
+//!
+//! The imitation agents are [`imitation`]'s, shared by every domain; this module gives them
+//! the file's environment and experts ([`Imitation`] for [`FileDaggerConfig`]).
 //!
 //! The file is named by the config (`pomdp.file`) or on the command line
 //! (`experiments train --agent file-pomdp-expert --domain pomdp:FILE`). Resolving a config
@@ -36,6 +40,7 @@ use serde::{Deserialize, Serialize};
 use crate::contract::{
     Agent, AgentConfig, Domain, Entry, ExpertRun, Measure, PolicySpec, ReferenceValue, Row, RunConfig,
 };
+use crate::imitation::{self, Bc, Imitation};
 use crate::run::{self, RunDir};
 
 /// The largest model file read (1 GiB): far above the largest the reader accepts in content
@@ -445,18 +450,34 @@ fn load_expert(
     Ok(MlpExpert::new(run::load_a3c_net(&run, &shape)?, features))
 }
 
-fn dagger(c: &FileDaggerConfig, seed: u64, run: Option<ExpertRun<'_>>) -> Result<Box<dyn Trainer>> {
-    let run = run.context("DAgger imitates an expert run: pass --expert RUN_DIR")?;
-    let model = c.pomdp.load()?;
-    let expert = load_expert(run, &model, &c.pomdp)?;
-    let make = c.pomdp.factory(model)?;
-    Ok(match c.learner_input {
-        LearnerInput::History => Box::new(Dagger::new(c.dagger.clone(), seed, make, expert)?),
-        LearnerInput::Belief => {
-            let make: EnvFactory<BeliefView> = Box::new(move || BeliefView(make()));
-            Box::new(Dagger::new(c.dagger.clone(), seed, make, expert)?)
-        }
-    })
+impl Imitation for FileDaggerConfig {
+    type Env = PomdpEnv;
+    type Expert = MlpExpert<FileFeatures>;
+    fn dagger(&self) -> &DaggerConfig {
+        &self.dagger
+    }
+    fn dagger_mut(&mut self) -> &mut DaggerConfig {
+        &mut self.dagger
+    }
+    fn learner_env(&self) -> Result<EnvFactory<PomdpEnv>> {
+        self.pomdp.factory(self.pomdp.load()?)
+    }
+    fn load_expert(&self, run: ExpertRun<'_>) -> Result<Self::Expert> {
+        load_expert(run, &*self.pomdp.load()?, &self.pomdp)
+    }
+    fn trainer(&self, seed: u64, run: ExpertRun<'_>) -> Result<Box<dyn Trainer>> {
+        // The model is parsed once, for the expert's shape and the environments.
+        let model = self.pomdp.load()?;
+        let expert = load_expert(run, &model, &self.pomdp)?;
+        let make = self.pomdp.factory(model)?;
+        Ok(match self.learner_input {
+            LearnerInput::History => Box::new(Dagger::new(self.dagger.clone(), seed, make, expert)?),
+            LearnerInput::Belief => {
+                let make: EnvFactory<BeliefView> = Box::new(move || BeliefView(make()));
+                Box::new(Dagger::new(self.dagger.clone(), seed, make, expert)?)
+            }
+        })
+    }
 }
 
 /// The belief as an observation ([`LearnerInput::Belief`]).
@@ -572,7 +593,7 @@ pub static DAGGER_POMDP: Entry<FileDaggerConfig> = Entry {
     domain: &POMDP_FILES,
     expert: Some(&POMDP_EXPERT),
     defaults: FileDaggerConfig::default,
-    build: dagger,
+    build: imitation::build,
     policy: |_| POMDP_FILE,
     rows: &[
         Row {
@@ -595,7 +616,7 @@ pub static DAGGER_MDP: Entry<FileDaggerConfig> = Entry {
     domain: &POMDP_FILES,
     expert: Some(&MDP_EXPERT),
     defaults: FileDaggerConfig::default,
-    build: dagger,
+    build: imitation::build,
     policy: |_| POMDP_FILE,
     rows: &[
         Row {
@@ -609,6 +630,23 @@ pub static DAGGER_MDP: Entry<FileDaggerConfig> = Entry {
             claim: "not in the paper: DAgger from the MDP expert with the LSTM state carried over the whole episode",
         },
     ],
+};
+
+/// `file-bc-pomdp`: behaviour cloning from the POMDP expert of a `.pomdp` file
+/// ([`imitation::Bc`]).
+pub static BC_POMDP: Entry<Bc<FileDaggerConfig>> = Entry {
+    name: "file-bc-pomdp",
+    about: "a .pomdp file (--domain pomdp:FILE): behaviour cloning, LSTM on histories fitted to the belief expert's own rollouts, no DAgger (--expert a file-pomdp-expert run)",
+    domain: &POMDP_FILES,
+    expert: Some(&POMDP_EXPERT),
+    defaults: Bc::default,
+    build: imitation::build_bc,
+    policy: |_| POMDP_FILE,
+    rows: &[Row {
+        name: "file-bc-pomdp",
+        full_history: false,
+        claim: "not in the paper: behaviour cloning from the POMDP expert, to measure what DAgger adds",
+    }],
 };
 
 /// Any discrete POMDP from a Cassandra `.pomdp` file (`pomdp-env`), which each run's config

@@ -34,10 +34,12 @@ pub static AGENTS: &[&dyn Agent] = &[
     &rocksample::MDP_EXPERT,
     &rocksample::DAGGER_POMDP,
     &rocksample::DAGGER_MDP,
+    &rocksample::BC_POMDP,
     &pomdp_file::POMDP_EXPERT,
     &pomdp_file::MDP_EXPERT,
     &pomdp_file::DAGGER_POMDP,
     &pomdp_file::DAGGER_MDP,
+    &pomdp_file::BC_POMDP,
 ];
 
 /// Every domain, by name: the first is the default of `--domain`.
@@ -175,6 +177,51 @@ mod tests {
 
     use super::*;
     use crate::contract::{FULL_HISTORY, Overrides, PolicyKind, PolicySpec};
+
+    /// Each domain's behaviour cloning and its DAgger from the POMDP expert.
+    fn bc_and_dagger() -> [(&'static dyn Agent, &'static dyn Agent); 3] {
+        [
+            (&dagger::BC_POMDP, &dagger::DAGGER_POMDP),
+            (&rocksample::BC_POMDP, &rocksample::DAGGER_POMDP),
+            (&pomdp_file::BC_POMDP, &pomdp_file::DAGGER_POMDP),
+        ]
+    }
+
+    #[test]
+    fn behaviour_cloning_is_dagger_from_the_pomdp_expert_with_the_expert_always_acting() {
+        for (bc, dagger) in bc_and_dagger() {
+            let b = bc.resolve(None, "defaults", None).unwrap().json;
+            let d = dagger.resolve(None, "defaults", None).unwrap().json;
+            assert_eq!(
+                b["dagger"]["beta"],
+                serde_json::json!({"kind": "exponential", "p": 1.0}),
+                "{}",
+                bc.name()
+            );
+            assert_ne!(d["dagger"]["beta"], b["dagger"]["beta"], "{}", dagger.name());
+            // Everything else is DAgger's: the same learner, schedule and budget.
+            let (mut b_rest, mut d_rest) = (b.clone(), d.clone());
+            b_rest["dagger"]["beta"] = serde_json::Value::Null;
+            d_rest["dagger"]["beta"] = serde_json::Value::Null;
+            assert_eq!(b_rest, d_rest, "{}", bc.name());
+            assert_eq!(bc.expert(), dagger.expert());
+            assert_eq!(bc.domain(), dagger.domain());
+            assert_eq!(bc.policy(&b).unwrap(), dagger.policy(&d).unwrap());
+        }
+        for i in 0..20 {
+            assert_eq!(crate::imitation::EXPERT_ALWAYS.beta(i), 1.0);
+        }
+    }
+
+    #[test]
+    fn behaviour_cloning_refuses_a_beta_schedule_by_name() {
+        let text = r#"{"dagger": {"beta": {"kind": "first_only"}}}"#;
+        for (bc, dagger) in bc_and_dagger() {
+            let err = bc.resolve(Some(text), "bc.json", None).unwrap_err();
+            assert!(format!("{err:#}").contains("dagger.beta"), "{err:#}");
+            assert!(dagger.resolve(Some(text), "dagger.json", None).is_ok(), "{}", dagger.name());
+        }
+    }
 
     fn configs(set: &str) -> PathBuf {
         Path::new(env!("CARGO_MANIFEST_DIR")).join("configs").join(set)
@@ -393,7 +440,8 @@ mod tests {
                 "rocksample-dagger-pomdp",
                 "rocksample-dagger-pomdp-full-history",
                 "rocksample-dagger-mdp",
-                "rocksample-dagger-mdp-full-history"
+                "rocksample-dagger-mdp-full-history",
+                "rocksample-bc-pomdp"
             ]
         );
         assert!(legend(f).iter().all(|r| row(r.name).is_some_and(|(a, _)| a.domain() == f)));

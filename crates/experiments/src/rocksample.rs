@@ -5,7 +5,11 @@
 //! - `rocksample-mdp-expert`: A3C on the full state (cell and rocks);
 //! - `rocksample-dagger-pomdp` / `rocksample-dagger-mdp`: DAgger to an LSTM learner on
 //!   observation-action histories (`dagger.history`: 16 steps or `"full"`), the expert queried
-//!   on every step the learner visits, in the encoding it was trained on.
+//!   on every step the learner visits, in the encoding it was trained on;
+//! - `rocksample-bc-pomdp`: behaviour cloning from the POMDP expert (DAgger with β = 1).
+//!
+//! The imitation agents are [`imitation`]'s, shared by every domain; this module gives them
+//! RockSample's environment and experts ([`Imitation`] for [`RockDaggerConfig`]).
 //!
 //! Every agent runs on a [`RockRunEnv`]: a [`RockBeliefEnv`] (the simulator and its exact
 //! belief, tracked at every step; about 100 ns) whose training rewards the experts' recipe
@@ -23,7 +27,7 @@
 use agents::Trainer;
 use agents::a3c::{A3c, A3cConfig};
 use agents::actor_critic::ActorCriticConfig;
-use agents::dagger::{Dagger, DaggerConfig, MlpExpert};
+use agents::dagger::{DaggerConfig, MlpExpert};
 use agents::history::HistoryLen;
 use agents::trainer::{EnvFactory, Features};
 use agents::{MlpActorCritic, MlpShape};
@@ -35,6 +39,7 @@ use serde::{Deserialize, Serialize};
 use crate::contract::{
     Agent, AgentConfig, Domain, Entry, ExpertRun, Measure, PolicySpec, ReferenceValue, Row, RunConfig,
 };
+use crate::imitation::{self, Bc, Imitation};
 use crate::run::RunDir;
 
 /// A standard instance, by the name its configs use.
@@ -516,24 +521,29 @@ impl LoadedRockExpert {
     }
 }
 
-fn dagger(c: &RockDaggerConfig, seed: u64, run: Option<ExpertRun<'_>>) -> Result<Box<dyn Trainer>> {
-    let run = run.context("DAgger imitates an expert run: pass --expert RUN_DIR")?;
-    let e = LoadedRockExpert::load(run)?;
-    ensure!(
-        e.instance == c.instance,
-        "DAgger from {} is configured for instance {:?}, but the expert in {} was trained on {:?}",
-        run.agent.name(),
-        c.instance,
-        run.dir.display(),
-        e.instance
-    );
-    let expert = MlpExpert::new(e.net, e.features);
-    Ok(Box::new(Dagger::new(
-        c.dagger.clone(),
-        seed,
-        factory(c.instance, RockBeliefForm::Marginals, Shaping::NONE),
-        expert,
-    )?))
+impl Imitation for RockDaggerConfig {
+    type Env = RockRunEnv;
+    type Expert = MlpExpert<RockFeatures>;
+    fn dagger(&self) -> &DaggerConfig {
+        &self.dagger
+    }
+    fn dagger_mut(&mut self) -> &mut DaggerConfig {
+        &mut self.dagger
+    }
+    fn learner_env(&self) -> Result<EnvFactory<RockRunEnv>> {
+        Ok(factory(self.instance, RockBeliefForm::Marginals, Shaping::NONE))
+    }
+    fn load_expert(&self, run: ExpertRun<'_>) -> Result<Self::Expert> {
+        let e = LoadedRockExpert::load(run)?;
+        ensure!(
+            e.instance == self.instance,
+            "the imitation run is configured for instance {:?}, but the expert in {} was trained on {:?}",
+            self.instance,
+            run.dir.display(),
+            e.instance
+        );
+        Ok(MlpExpert::new(e.net, e.features))
+    }
 }
 
 // The same agents on a second domain. Their runs are not Finger policies; their rows are
@@ -582,7 +592,7 @@ pub static DAGGER_POMDP: Entry<RockDaggerConfig> = Entry {
     domain: &ROCKSAMPLE,
     expert: Some(&POMDP_EXPERT),
     defaults: RockDaggerConfig::default,
-    build: dagger,
+    build: imitation::build,
     policy: |_| OTHER_DOMAIN,
     rows: &[
         Row {
@@ -605,7 +615,7 @@ pub static DAGGER_MDP: Entry<RockDaggerConfig> = Entry {
     domain: &ROCKSAMPLE,
     expert: Some(&MDP_EXPERT),
     defaults: RockDaggerConfig::default,
-    build: dagger,
+    build: imitation::build,
     policy: |_| OTHER_DOMAIN,
     rows: &[
         Row {
@@ -619,6 +629,22 @@ pub static DAGGER_MDP: Entry<RockDaggerConfig> = Entry {
             claim: "not in the paper: DAgger from the MDP expert with the LSTM state carried over the whole episode",
         },
     ],
+};
+
+/// `rocksample-bc-pomdp`: behaviour cloning from the POMDP expert ([`imitation::Bc`]).
+pub static BC_POMDP: Entry<Bc<RockDaggerConfig>> = Entry {
+    name: "rocksample-bc-pomdp",
+    about: "RockSample: behaviour cloning, LSTM on histories fitted to the belief expert's own rollouts, no DAgger (--expert a rocksample-pomdp-expert run)",
+    domain: &ROCKSAMPLE,
+    expert: Some(&POMDP_EXPERT),
+    defaults: Bc::default,
+    build: imitation::build_bc,
+    policy: |_| OTHER_DOMAIN,
+    rows: &[Row {
+        name: "rocksample-bc-pomdp",
+        full_history: false,
+        claim: "not in the paper: behaviour cloning from the POMDP expert, to measure what DAgger adds",
+    }],
 };
 
 #[cfg(test)]

@@ -1,12 +1,13 @@
 //! The `file-*` agents through the command line, on the Tiger file with tiny budgets: each
 //! expert trains on `--domain pomdp:FILE` and records its file's hash and the evaluations'
-//! discounted return; DAgger learns from each expert run (16-step and full history); a bad file
+//! discounted return; DAgger learns from each expert run (16-step and full history) and
+//! behaviour cloning from the POMDP expert's; a bad file
 //! is refused with its line before any run directory exists; DAgger refuses an expert of
 //! another file, and a run refuses a file that changed under it.
 
 mod common;
 
-use common::{manifest, ok, refused, run, tmp, write};
+use common::{assert_bc_and_dagger, manifest, ok, refused, run, tmp, write};
 
 use std::path::Path;
 fn tiger() -> String {
@@ -77,6 +78,23 @@ fn the_file_agents_train_imitate_and_report_the_discounted_return() {
             discounted(&l);
         }
     }
+    // Behaviour cloning learns from the same POMDP expert, with the expert in every rollout.
+    let bc = d.join("file-bc-pomdp");
+    ok(run(&[
+        "train",
+        "--agent",
+        "file-bc-pomdp",
+        "--config",
+        &dagger_cfg,
+        "--domain",
+        &domain,
+        "--expert",
+        d.join("file-pomdp-expert").to_str().unwrap(),
+        "--out",
+        bc.to_str().unwrap(),
+    ]));
+    discounted(&bc);
+    assert_bc_and_dagger(&bc, &d.join("file-dagger-pomdp-16"));
     // The ablation whose learner reads the belief instead of the history trains from the
     // same expert and records what it read.
     let belief_cfg = write(

@@ -1,11 +1,11 @@
 //! The RockSample agents through the command line, on RockSample(4,4) with tiny budgets: each
 //! expert trains and writes a complete run, DAgger learns from each expert run (16-step and
-//! full history), `eval` prints the discounted return of every run (the one its final evaluation recorded), and a DAgger
+//! full history) and behaviour cloning from the POMDP expert's, `eval` prints the discounted return of every run (the one its final evaluation recorded), and a DAgger
 //! agent refuses an expert of the other kind or of another instance.
 
 mod common;
 
-use common::{manifest, ok, run, tmp, write};
+use common::{assert_bc_and_dagger, manifest, ok, run, tmp, write};
 
 use std::path::Path;
 const EXPERT: &str = r#"{
@@ -69,6 +69,21 @@ fn the_rocksample_agents_train_imitate_and_report_the_discounted_return() {
             assert_eq!(discounted(&l)["agent"], learner);
         }
     }
+    // Behaviour cloning learns from the same POMDP expert, with the expert in every rollout.
+    let bc = d.join("rocksample-bc-pomdp");
+    ok(run(&[
+        "train",
+        "--agent",
+        "rocksample-bc-pomdp",
+        "--config",
+        &dagger_cfg,
+        "--expert",
+        d.join("rocksample-pomdp-expert").to_str().unwrap(),
+        "--out",
+        bc.to_str().unwrap(),
+    ]));
+    assert_eq!(discounted(&bc)["agent"], "rocksample-bc-pomdp");
+    assert_bc_and_dagger(&bc, &d.join("rocksample-dagger-pomdp-16"));
     // The wrong kind of expert, and an expert of another instance, are refused by name.
     let o = run(&[
         "train",

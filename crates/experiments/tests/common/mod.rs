@@ -71,3 +71,24 @@ pub fn curve_without_wall(dir: &Path) -> Vec<String> {
         })
         .collect()
 }
+
+/// The values of column `name` of `DIR/curve.csv`, one per evaluation (NaN where it was not
+/// measured).
+pub fn curve_column(dir: &Path, name: &str) -> Vec<f64> {
+    let text = std::fs::read_to_string(dir.join("curve.csv")).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let i = header.iter().position(|h| *h == name).unwrap_or_else(|| panic!("no column {name}: {header:?}"));
+    lines.map(|l| l.split(',').nth(i).unwrap().parse().unwrap()).collect()
+}
+
+/// Checks that the imitation run in `bc` let the expert play every rollout (β = 1 at every
+/// evaluation), while the DAgger run in `dagger` handed some rollout to its learner.
+pub fn assert_bc_and_dagger(bc: &Path, dagger: &Path) {
+    let measured = |dir: &Path| -> Vec<f64> {
+        curve_column(dir, "charts/beta").into_iter().filter(|b| !b.is_nan()).collect()
+    };
+    let (bc_beta, dagger_beta) = (measured(bc), measured(dagger));
+    assert!(!bc_beta.is_empty() && bc_beta.iter().all(|&b| b == 1.0), "{bc_beta:?}");
+    assert!(dagger_beta.iter().any(|&b| b < 1.0), "{dagger_beta:?}");
+}
