@@ -436,12 +436,17 @@ impl<X> MlpExpert<X> {
     }
 }
 
+/// The expert's label from its logits: the most likely action.
+fn expert_action(logits: &[f32]) -> Result<usize> {
+    policy::argmax(logits)
+        .ok_or_else(|| AgentsError::Diverged { what: "the expert's logits are not finite".into() })
+}
+
 impl<E: Privileged, X: Features<E>> Expert<E> for MlpExpert<X> {
     fn label(&mut self, states: &[(&E, &E::Obs)], out: &mut [usize]) -> Result<()> {
         let (logits, n_actions) = self.logits(states)?;
         for (o, row) in out.iter_mut().zip(logits.chunks_exact(n_actions)) {
-            *o = policy::argmax(row)
-                .ok_or_else(|| AgentsError::Diverged { what: "the expert's logits are not finite".into() })?;
+            *o = expert_action(row)?;
         }
         Ok(())
     }
@@ -458,8 +463,7 @@ impl<E: Privileged, X: Features<E>> Expert<E> for MlpExpert<X> {
             return Err(invalid(format!("the expert has {n} actions, the learner {n_actions}")));
         }
         for ((o, row), p) in out.iter_mut().zip(logits.chunks_exact(n)).zip(probs.chunks_exact_mut(n)) {
-            *o = policy::argmax(row)
-                .ok_or_else(|| AgentsError::Diverged { what: "the expert's logits are not finite".into() })?;
+            *o = expert_action(row)?;
             policy::softmax(row, p);
         }
         Ok(())

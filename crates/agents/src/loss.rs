@@ -78,8 +78,9 @@ impl RowScratch {
     }
 }
 
-fn check_rows(what: &str, len: usize, rows: usize, width: usize) {
-    assert_eq!(len, rows * width, "{what}: expected {rows} x {width} values, got {len}");
+fn check_rows(what: &str, part: &str, len: usize, rows: usize, width: usize) {
+    // The message is formatted only when the check fails: this runs on every minibatch.
+    assert_eq!(len, rows * width, "{what} {part}: expected {rows} x {width} values, got {len}");
 }
 
 /// The policy part of the actor-critic loss: `−mean(A_i · log π(a_i | s_i)) − c_H · mean H_i`
@@ -110,8 +111,8 @@ fn policy_gradient_with(
     dlogits: &mut [f32],
 ) -> (f32, f32) {
     let rows = actions.len();
-    check_rows("policy_gradient logits", logits.len(), rows, n_actions);
-    check_rows("policy_gradient dlogits", dlogits.len(), rows, n_actions);
+    check_rows("policy_gradient", "logits", logits.len(), rows, n_actions);
+    check_rows("policy_gradient", "dlogits", dlogits.len(), rows, n_actions);
     if rows == 0 {
         return (0.0, 0.0);
     }
@@ -221,7 +222,7 @@ pub fn soft_cross_entropy(
     weights: Option<&[f32]>,
     dlogits: &mut [f32],
 ) -> CeStats {
-    check_rows("soft_cross_entropy probs", probs.len(), labels.len(), n_classes);
+    check_rows("soft_cross_entropy", "probs", probs.len(), labels.len(), n_classes);
     cross_entropy_rows("soft_cross_entropy", logits, n_classes, labels, weights, dlogits, |i, _, lp| {
         let q = &probs[i * n_classes..(i + 1) * n_classes];
         let loss = q.iter().zip(lp).map(|(&qj, &lj)| f64::from(qj) * f64::from(lj)).sum::<f64>();
@@ -252,8 +253,8 @@ fn cross_entropy_rows<'a>(
     target: impl Fn(usize, usize, &[f32]) -> (ClassTarget<'a>, f64),
 ) -> CeStats {
     let rows = labels.len();
-    check_rows(&format!("{what} logits"), logits.len(), rows, n_classes);
-    check_rows(&format!("{what} dlogits"), dlogits.len(), rows, n_classes);
+    check_rows(what, "logits", logits.len(), rows, n_classes);
+    check_rows(what, "dlogits", dlogits.len(), rows, n_classes);
     if let Some(w) = weights {
         assert_eq!(w.len(), rows, "one weight per row");
     }
@@ -315,9 +316,9 @@ pub fn squared_error(
     dpred: &mut [f32],
 ) -> f32 {
     let rows = pred.len().checked_div(width).unwrap_or(0);
-    check_rows("squared_error pred", pred.len(), rows, width);
-    check_rows("squared_error targets", targets.len(), rows, width);
-    check_rows("squared_error dpred", dpred.len(), rows, width);
+    check_rows("squared_error", "pred", pred.len(), rows, width);
+    check_rows("squared_error", "targets", targets.len(), rows, width);
+    check_rows("squared_error", "dpred", dpred.len(), rows, width);
     if let Some(w) = weights {
         assert_eq!(w.len(), rows, "one weight per row");
     }
@@ -356,8 +357,8 @@ pub fn huber_td(
     dq: &mut [f32],
 ) -> TdStats {
     let rows = actions.len();
-    check_rows("huber_td q", q.len(), rows, n_actions);
-    check_rows("huber_td dq", dq.len(), rows, n_actions);
+    check_rows("huber_td", "q", q.len(), rows, n_actions);
+    check_rows("huber_td", "dq", dq.len(), rows, n_actions);
     assert_eq!(targets.len(), rows, "one target per row");
     if let Some(w) = weights {
         assert_eq!(w.len(), rows, "one weight per row");
@@ -399,8 +400,8 @@ pub fn double_q_targets(
 ) {
     let rows = rewards.len();
     assert_eq!(terminated.len(), rows, "one flag per reward");
-    check_rows("double_q online", q_online_next.len(), rows, n_actions);
-    check_rows("double_q target", q_target_next.len(), rows, n_actions);
+    check_rows("double_q", "online", q_online_next.len(), rows, n_actions);
+    check_rows("double_q", "target", q_target_next.len(), rows, n_actions);
     assert_eq!(out.len(), rows, "one target per reward");
     for i in 0..rows {
         out[i] = if terminated[i] {

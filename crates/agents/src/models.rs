@@ -273,13 +273,15 @@ pub struct LstmPolicy {
     net: RecurrentNet,
     n_actions: usize,
     dlogits: Vec<f32>,
+    /// The state head's output gradient, kept between minibatches.
+    dstate: Vec<f32>,
 }
 
 impl LstmPolicy {
     /// Builds and initialises the network from `rng`.
     pub fn new(shape: &RecurrentShape, rng: &mut Pcg64, backend: Backend) -> Result<Self> {
         let net = RecurrentNet::new(shape.policy_net(), rng, backend)?;
-        Ok(Self { net, n_actions: shape.n_actions, dlogits: Vec::new() })
+        Ok(Self { net, n_actions: shape.n_actions, dlogits: Vec::new(), dstate: Vec::new() })
     }
 
     /// The underlying network.
@@ -323,7 +325,7 @@ impl LstmPolicy {
             out_gain: 1.0,
         });
         let net = RecurrentNet::new(config, rng, backend)?;
-        Ok(Self { net, n_actions: shape.n_actions, dlogits: Vec::new() })
+        Ok(Self { net, n_actions: shape.n_actions, dlogits: Vec::new(), dstate: Vec::new() })
     }
 
     /// Cross-entropy against `targets` (`B` labels for [`HeadRows::Last`], `T·B` for
@@ -391,21 +393,29 @@ impl LstmPolicy {
             }
             None => loss::cross_entropy(out, self.n_actions, t.labels, t.weights, &mut self.dlogits),
         };
-        let mut d_heads: Vec<Option<&[f32]>> = vec![None; self.net.heads().len()];
+        // The policy head and, with `with_state_head`, the state head.
+        let mut d_heads: [Option<&[f32]>; 2] = [None; 2];
+        let n_heads = self.net.heads().len();
+        assert!(n_heads <= d_heads.len(), "a BC policy has at most a policy and a state head");
         d_heads[0] = Some(&self.dlogits);
-        let mut dstate = Vec::new();
         let mut state_loss = 0.0;
         if let Some((targets, coef)) = t.state {
             let Some(head) = self.net.head_index(STATE_HEAD) else {
                 panic!("a state target for a policy without a state head");
             };
             let width = self.net.heads()[head].d_out();
-            dstate.resize(n * width, 0.0);
-            state_loss =
-                loss::squared_error(self.net.seq_output(head), targets, width, t.weights, coef, &mut dstate);
-            d_heads[head] = Some(&dstate);
+            self.dstate.resize(n * width, 0.0);
+            state_loss = loss::squared_error(
+                self.net.seq_output(head),
+                targets,
+                width,
+                t.weights,
+                coef,
+                &mut self.dstate,
+            );
+            d_heads[head] = Some(&self.dstate);
         }
-        self.net.backward_seq_fresh(&d_heads);
+        self.net.backward_seq_fresh(&d_heads[..n_heads]);
         (stats, state_loss)
     }
 }

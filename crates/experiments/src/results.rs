@@ -209,6 +209,16 @@ pub(crate) fn load_runs(runs_dir: &Path) -> Result<Loaded> {
             continue;
         }
         let config = run.config::<serde_json::Value>()?;
+        // An ablation whose learner reads what the agent's own does not (the exact belief in
+        // place of the history) is no run of the agent's row.
+        if let Some(input) = config.get("learner_input").and_then(|i| i.as_str()).filter(|i| *i != "history")
+        {
+            bail!(
+                "{} is a {} run whose learner reads {input:?}, an ablation: a table holds the agents' own rows, so keep it in a directory of its own",
+                dir.display(),
+                manifest.agent
+            );
+        }
         by_agent.entry(row_of(&manifest.agent, &config)).or_default().push(LoadedRun {
             seed: manifest.seed,
             dir,
@@ -849,6 +859,13 @@ mod tests {
         // A domain with no run of its rows has no table.
         let err = format!("{:#}", collect(&runs, &ROCKSAMPLE).unwrap_err());
         assert!(err.contains("no complete run"), "{err}");
+        std::fs::remove_dir_all(runs.join("file-dagger-mdp__seed0")).unwrap();
+        // A learner that reads the belief is an ablation, not a run of DAgger's row.
+        let mut ablation = serde_json::json!({"pomdp": {"file": model.display().to_string()}});
+        ablation["learner_input"] = "belief".into();
+        fake_run_with(&runs, "file-dagger-pomdp", 1, 0.0, &ablation, Some(0.52));
+        let err = format!("{:#}", collect(&runs, &POMDP_FILES).unwrap_err());
+        assert!(err.contains("file-dagger-pomdp__seed1") && err.contains("ablation"), "{err}");
         std::fs::remove_dir_all(&root).unwrap();
     }
 
