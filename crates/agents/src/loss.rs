@@ -201,9 +201,7 @@ pub fn cross_entropy(
     weights: Option<&[f32]>,
     dlogits: &mut [f32],
 ) -> CeStats {
-    cross_entropy_rows("cross_entropy", logits, n_classes, targets, weights, dlogits, |_, y, _| {
-        (ClassTarget::OneHot(y), 0.0)
-    })
+    cross_entropy_rows("cross_entropy", logits, n_classes, targets, None, weights, dlogits)
 }
 
 /// Cross-entropy of `logits` (`rows × n_classes`) against target distributions `probs`
@@ -223,34 +221,22 @@ pub fn soft_cross_entropy(
     dlogits: &mut [f32],
 ) -> CeStats {
     check_rows("soft_cross_entropy", "probs", probs.len(), labels.len(), n_classes);
-    cross_entropy_rows("soft_cross_entropy", logits, n_classes, labels, weights, dlogits, |i, _, lp| {
-        let q = &probs[i * n_classes..(i + 1) * n_classes];
-        let loss = q.iter().zip(lp).map(|(&qj, &lj)| f64::from(qj) * f64::from(lj)).sum::<f64>();
-        (ClassTarget::Distribution(q), loss)
-    })
+    cross_entropy_rows("soft_cross_entropy", logits, n_classes, labels, Some(probs), weights, dlogits)
 }
 
-/// What one row of [`cross_entropy_rows`] is trained towards.
-enum ClassTarget<'a> {
-    /// All probability on one class: the loss term is `log p_y`, read directly.
-    OneHot(usize),
-    /// A distribution: the loss term is `Σ q_j log p_j`, given by the caller.
-    Distribution(&'a [f32]),
-}
-
-/// The row loop of [`cross_entropy`] and [`soft_cross_entropy`]: `target(i, label, log p)`
-/// gives row `i`'s target and, for a distribution, `Σ q_j log p_j`. The weighted mean of the
-/// negative terms is the loss; the gradient is `w (p − q) / Σw`; the accuracy counts rows whose
-/// largest logit is the label.
+/// The row loop of [`cross_entropy`] and [`soft_cross_entropy`]: each row is trained towards
+/// its row of `probs` (`q`), or without `probs` towards all probability on its label. The
+/// weighted mean of `−Σ q_j log p_j` (for a label, `−log p_y`, read directly) is the loss; the
+/// gradient is `w (p − q) / Σw`; the accuracy counts rows whose largest logit is the label.
 #[allow(clippy::too_many_arguments)]
-fn cross_entropy_rows<'a>(
+fn cross_entropy_rows(
     what: &str,
     logits: &[f32],
     n_classes: usize,
     labels: &[usize],
+    probs: Option<&[f32]>,
     weights: Option<&[f32]>,
     dlogits: &mut [f32],
-    target: impl Fn(usize, usize, &[f32]) -> (ClassTarget<'a>, f64),
 ) -> CeStats {
     let rows = labels.len();
     check_rows(what, "logits", logits.len(), rows, n_classes);
@@ -272,10 +258,10 @@ fn cross_entropy_rows<'a>(
         let y = labels[i];
         assert!(y < n_classes, "target {y} is out of range 0..{n_classes}");
         log_softmax(z, lp);
-        let (t, term) = target(i, y, lp);
-        loss -= w * match t {
-            ClassTarget::OneHot(y) => f64::from(lp[y]),
-            ClassTarget::Distribution(_) => term,
+        let q = probs.map(|p| &p[i * n_classes..(i + 1) * n_classes]);
+        loss -= w * match q {
+            None => f64::from(lp[y]),
+            Some(q) => q.iter().zip(lp.iter()).map(|(&qj, &lj)| f64::from(qj) * f64::from(lj)).sum::<f64>(),
         };
         if crate::policy::argmax(z) == Some(y) {
             correct += w;
@@ -283,17 +269,11 @@ fn cross_entropy_rows<'a>(
         let d = &mut dlogits[i * n_classes..(i + 1) * n_classes];
         for (j, dj) in d.iter_mut().enumerate() {
             let p = f64::from(lp[j]).exp();
-            let q = match t {
-                ClassTarget::OneHot(y) => {
-                    if j == y {
-                        1.0
-                    } else {
-                        0.0
-                    }
-                }
-                ClassTarget::Distribution(q) => f64::from(q[j]),
+            let qj = match q {
+                None => f64::from(u8::from(j == y)),
+                Some(q) => f64::from(q[j]),
             };
-            *dj = (w * (p - q) / total) as f32;
+            *dj = (w * (p - qj) / total) as f32;
         }
     }
     CeStats { loss: (loss / total) as f32, accuracy: (correct / total) as f32 }
