@@ -210,6 +210,13 @@ pub trait Domain: Sync {
     fn experts_as_references(&self) -> bool {
         false
     }
+    /// Points a run's resolved config at `file`: the model the run played, found at another
+    /// path (runs copied from another machine or checkout). Refuses a file that is not the one
+    /// the run recorded. A domain whose runs read no model file refuses every file.
+    fn relocate(&self, config: &mut serde_json::Value, file: &str) -> Result<()> {
+        let _ = config;
+        bail!("the {} domain reads no model file, so pomdp:{file} does not apply", self.name())
+    }
 }
 
 impl PartialEq for dyn Domain + '_ {

@@ -74,7 +74,9 @@ struct FiguresArgs {
     #[arg(long, default_value = "")]
     preamble: String,
     /// The domain whose rows to draw: `finger` (Fig. 2), `rocksample` (rocksample.{png,svg}) or
-    /// `pomdp` (the runs of one `.pomdp` file: pomdp.{png,svg}).
+    /// `pomdp` (the runs of one `.pomdp` file: pomdp.{png,svg}). `pomdp:FILE` names where that
+    /// file is now, for runs copied from where they were trained (it must be the file they
+    /// recorded); its references are read from beside it.
     #[arg(long, default_value = "finger")]
     domain: String,
 }
@@ -131,9 +133,20 @@ fn main() -> Result<()> {
             Ok(())
         }
         Command::Figures(args) => {
-            let domain = experiments::registry::find_domain(&args.domain)?;
-            let n =
-                experiments::results::write_all(&args.runs, &args.out, &args.preamble, domain)?.agents.len();
+            let (name, model_file) = match args.domain.split_once(':') {
+                Some((name, _)) => (name, Some(experiments::pomdp_file::model_file_arg(&args.domain)?)),
+                None => (args.domain.as_str(), None),
+            };
+            let domain = experiments::registry::find_domain(name)?;
+            let n = experiments::results::write_all(
+                &args.runs,
+                &args.out,
+                &args.preamble,
+                domain,
+                model_file.as_deref(),
+            )?
+            .agents
+            .len();
             println!("{n} agents in {}", args.out.display());
             Ok(())
         }

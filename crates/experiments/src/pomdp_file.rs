@@ -70,15 +70,21 @@ impl Default for PomdpFileConfig {
 }
 
 impl PomdpFileConfig {
-    /// Reads and checks the file, records its hash and returns the model.
+    /// Reads and checks the file, records its hash and returns the model. A config that
+    /// already records a hash (a run's, read back for evaluation) keeps it, and refuses a file
+    /// whose hash differs.
     fn bind(&mut self) -> Result<Arc<PomdpModel>> {
-        let (model, fnv) = self.read()?;
+        let (model, fnv) = self.read_checked()?;
         self.file_fnv = fnv;
         Ok(model)
     }
 
     /// Reads the file, refusing one whose hash is not the recorded one.
     fn load(&self) -> Result<Arc<PomdpModel>> {
+        Ok(self.read_checked()?.0)
+    }
+
+    fn read_checked(&self) -> Result<(Arc<PomdpModel>, String)> {
         let (model, fnv) = self.read()?;
         ensure!(
             self.file_fnv.is_empty() || self.file_fnv == fnv,
@@ -86,7 +92,15 @@ impl PomdpFileConfig {
             self.file,
             self.file_fnv
         );
-        Ok(model)
+        Ok((model, fnv))
+    }
+
+    /// Sets the model file of a new run: its hash is recorded again when it is bound.
+    fn set_file(&mut self, file: &str) {
+        if self.file != file {
+            self.file_fnv.clear();
+        }
+        self.file = file.to_string();
     }
 
     /// Refuses a horizon of 0 (the file is checked when it is read).
@@ -98,15 +112,7 @@ impl PomdpFileConfig {
     fn read(&self) -> Result<(Arc<PomdpModel>, String)> {
         ensure!(!self.file.is_empty(), "no model file: set pomdp.file, or pass --domain pomdp:FILE");
         self.validate()?;
-        let meta = std::fs::metadata(&self.file).with_context(|| format!("reading {}", self.file))?;
-        ensure!(meta.is_file(), "{} is not a file", self.file);
-        ensure!(
-            meta.len() <= MAX_FILE_BYTES,
-            "{} holds {} bytes; a model file may hold at most {MAX_FILE_BYTES}",
-            self.file,
-            meta.len()
-        );
-        let bytes = std::fs::read(&self.file).with_context(|| format!("reading {}", self.file))?;
+        let bytes = read_model_bytes(Path::new(&self.file))?;
         let text = std::str::from_utf8(&bytes).with_context(|| format!("{} is not UTF-8 text", self.file))?;
         let model = PomdpModel::parse(text).with_context(|| self.file.clone())?;
         Ok((Arc::new(model), run::fnv_hex(&bytes)))
@@ -120,6 +126,24 @@ impl PomdpFileConfig {
             PomdpEnv::new(Arc::clone(&model), horizon).unwrap_or_else(|e| unreachable!("checked above: {e}"))
         }))
     }
+}
+
+/// The bytes of a model file, refusing anything but a file of at most [`MAX_FILE_BYTES`].
+fn read_model_bytes(path: &Path) -> Result<Vec<u8>> {
+    let meta = std::fs::metadata(path).with_context(|| format!("reading {}", path.display()))?;
+    ensure!(meta.is_file(), "{} is not a file", path.display());
+    ensure!(
+        meta.len() <= MAX_FILE_BYTES,
+        "{} holds {} bytes; a model file may hold at most {MAX_FILE_BYTES}",
+        path.display(),
+        meta.len()
+    );
+    std::fs::read(path).with_context(|| format!("reading {}", path.display()))
+}
+
+/// FNV-1a of a model file's bytes, as a run records it (`pomdp.file_fnv`).
+fn file_hash(path: &Path) -> Result<String> {
+    Ok(run::fnv_hex(&read_model_bytes(path)?))
 }
 
 /// How an expert's training rewards differ from the file's. The evaluation measures the
@@ -291,7 +315,7 @@ impl AgentConfig for FileExpertConfig {
         self.a3c.workers
     }
     fn set_model_file(&mut self, file: &str) -> Result<()> {
-        self.pomdp.file = file.to_string();
+        self.pomdp.set_file(file);
         Ok(())
     }
     fn bind_files(&mut self) -> Result<()> {
@@ -387,7 +411,7 @@ impl AgentConfig for FileDaggerConfig {
         Ok(())
     }
     fn set_model_file(&mut self, file: &str) -> Result<()> {
-        self.pomdp.file = file.to_string();
+        self.pomdp.set_file(file);
         Ok(())
     }
     fn bind_files(&mut self) -> Result<()> {
@@ -725,9 +749,28 @@ impl Domain for PomdpFiles {
         Ok(format!("{} (FNV-1a {fnv})", self.problem(config)?))
     }
     fn references(&self, config: &serde_json::Value) -> Result<Vec<ReferenceValue>> {
-        let mut refs = read_references(Path::new(file_of(config)?))?;
+        let file = Path::new(file_of(config)?);
+        if !file.is_file() {
+            tracing::warn!(
+                "the model file {} is not there (runs from another machine or checkout?): no references; pass --domain pomdp:FILE to name where it is now",
+                file.display()
+            );
+            return Ok(Vec::new());
+        }
+        let mut refs = read_references(file)?;
         refs.extend(qmdp_reference(config));
         Ok(refs)
+    }
+    fn relocate(&self, config: &mut serde_json::Value, file: &str) -> Result<()> {
+        let was = file_of(config)?.to_string();
+        let recorded = config.pointer("/pomdp/file_fnv").and_then(|f| f.as_str()).unwrap_or("").to_string();
+        let fnv = file_hash(Path::new(file))?;
+        ensure!(
+            recorded.is_empty() || recorded == fnv,
+            "{file} is not the model the run played ({was}): its FNV-1a is {fnv}, the run recorded {recorded}"
+        );
+        config["pomdp"]["file"] = file.into();
+        Ok(())
     }
 }
 
@@ -807,6 +850,15 @@ mod tests {
         std::fs::write(&file, text.replace("-100", "-90")).unwrap();
         let err = format!("{:#}", c.pomdp.load().unwrap_err());
         assert!(err.contains("changed since"), "{err}");
+        // Resolving a run's config again (evaluation, resuming) keeps its hash and refuses too.
+        let err = format!("{:#}", c.bind_files().unwrap_err());
+        assert!(err.contains("changed since"), "{err}");
+        // A new model file for a new run records its own hash.
+        let other = dir.join("other.pomdp");
+        std::fs::write(&other, text.replace("-100", "-90")).unwrap();
+        c.set_model_file(other.to_str().unwrap()).unwrap();
+        c.bind_files().unwrap();
+        assert_eq!(c.pomdp.file_fnv, run::fnv_hex(text.replace("-100", "-90").as_bytes()));
         std::fs::remove_dir_all(&dir).unwrap();
     }
 

@@ -234,10 +234,17 @@ pub(crate) fn load_runs(runs_dir: &Path) -> Result<Loaded> {
 
 /// The complete runs of `domain`'s rows under `runs_dir`, by row, with the incomplete runs
 /// of the directory and the one problem they all played (a table holds one problem: two
-/// RockSample instances, or two model files, are two sweeps).
-fn load_domain(runs_dir: &Path, domain: &dyn Domain) -> Result<(Loaded, String)> {
+/// RockSample instances, or two model files, are two sweeps). With `model_file`, every run's
+/// config is pointed at that file, checked to be the model the run recorded
+/// ([`Domain::relocate`]): runs copied from where they were trained.
+fn load_domain(runs_dir: &Path, domain: &dyn Domain, model_file: Option<&str>) -> Result<(Loaded, String)> {
     let (mut by_row, incomplete) = load_runs(runs_dir)?;
     by_row.retain(|row, _| registry::row(row).is_some_and(|(a, _)| a.domain() == domain));
+    if let Some(file) = model_file {
+        for r in by_row.values_mut().flatten() {
+            domain.relocate(&mut r.config, file).with_context(|| r.dir.display().to_string())?;
+        }
+    }
     let mut problems = BTreeMap::new();
     for r in by_row.values().flatten() {
         let key = domain.problem_key(&r.config).with_context(|| r.dir.display().to_string())?;
@@ -288,7 +295,7 @@ fn measure_curve(domain: &dyn Domain, dir: &Path) -> Result<Vec<(f64, f64)>> {
 
 /// Builds `domain`'s table from every run directory under `runs_dir`.
 pub fn collect(runs_dir: &Path, domain: &dyn Domain) -> Result<Results> {
-    let ((by_row, incomplete), problem) = load_domain(runs_dir, domain)?;
+    let ((by_row, incomplete), problem) = load_domain(runs_dir, domain, None)?;
     table(&by_row, incomplete, problem, domain)
 }
 
@@ -636,16 +643,24 @@ fn y_range(agents: &[AgentCurves], references: &[Reference]) -> (f64, f64) {
 }
 
 /// Writes `domain`'s figure (`<figure>.{png,svg}`: Fig. 2 for Finger), `results.json` and
-/// `results.md` into `out_dir`.
+/// `results.md` into `out_dir`. With `model_file`, the runs of a model file are read as if
+/// it had been at that path when they ran (checked to be the same file): the table's
+/// references are the ones written beside it.
 ///
 /// Every run is read before the first file is written, so that a run that does not read (a
 /// missing or damaged file) leaves the previous output as it was. Each file is then replaced
 /// whole ([`crate::durable`]): a kill leaves every file either as it was or as it is now, never
 /// half of one (the four files are four renames, so a kill between two can leave an old
 /// `results.md` beside a new `results.json`, both whole).
-pub fn write_all(runs_dir: &Path, out_dir: &Path, preamble: &str, domain: &dyn Domain) -> Result<Results> {
+pub fn write_all(
+    runs_dir: &Path,
+    out_dir: &Path,
+    preamble: &str,
+    domain: &dyn Domain,
+    model_file: Option<&str>,
+) -> Result<Results> {
     // Every run is read once, for the table and the curves alike.
-    let ((by_row, incomplete), problem) = load_domain(runs_dir, domain)?;
+    let ((by_row, incomplete), problem) = load_domain(runs_dir, domain, model_file)?;
     let results = table(&by_row, incomplete, problem, domain)?;
     let (agents, refs) = curves(&by_row, domain, &results)?;
     ensure!(!agents.is_empty(), "{} holds no {} row's runs", runs_dir.display(), domain.name());
@@ -745,7 +760,7 @@ mod tests {
         RunDir::create(&runs.join("drqn__seed0"), "drqn", 0, &serde_json::json!({})).unwrap();
         // Another domain's run has its own table, not a row of this one.
         fake_run(&runs, "rocksample-pomdp-expert", 0, 1.0);
-        let results = write_all(&runs, &root.join("out"), "test", &FINGER).unwrap();
+        let results = write_all(&runs, &root.join("out"), "test", &FINGER, None).unwrap();
         assert_eq!((results.domain.as_str(), results.problem.as_str()), ("finger", "Finger"));
         assert_eq!(results.agents.len(), 2);
         assert_eq!(results.agents[0].seeds, [0, 1]);
@@ -785,12 +800,12 @@ mod tests {
         fake_run(&runs, "pomdp-expert", 0, 1.0);
         fake_run(&runs, "dagger-pomdp", 0, 0.9);
         let out = root.join("out");
-        write_all(&runs, &out, "first", &FINGER).unwrap();
+        write_all(&runs, &out, "first", &FINGER, None).unwrap();
         let files = ["fig2.png", "fig2.svg", "results.json", "results.md"];
         let before: Vec<Vec<u8>> = files.iter().map(|f| std::fs::read(out.join(f)).unwrap()).collect();
         fake_run(&runs, "dagger-pomdp", 1, 0.95);
         std::fs::remove_file(runs.join("dagger-pomdp__seed1").join("curve.csv")).unwrap();
-        let err = format!("{:#}", write_all(&runs, &out, "second", &FINGER).unwrap_err());
+        let err = format!("{:#}", write_all(&runs, &out, "second", &FINGER, None).unwrap_err());
         assert!(err.contains("dagger-pomdp__seed1/curve.csv"), "{err}");
         for (f, b) in files.iter().zip(&before) {
             assert_eq!(&std::fs::read(out.join(f)).unwrap(), b, "{f} was rewritten");
@@ -820,7 +835,7 @@ mod tests {
         // A Finger run beside them is not a row of this table.
         fake_run(&runs, "pomdp-expert", 0, 1.0);
         let out = root.join("out");
-        let results = write_all(&runs, &out, "test", &POMDP_FILES).unwrap();
+        let results = write_all(&runs, &out, "test", &POMDP_FILES, None).unwrap();
         assert_eq!(results.problem, "maze.pomdp");
         assert_eq!(results.measure, Measure::DiscountedReturn);
         assert_eq!(results.references.len(), 2);
@@ -866,6 +881,49 @@ mod tests {
         fake_run_with(&runs, "file-dagger-pomdp", 1, 0.0, &ablation, Some(0.52));
         let err = format!("{:#}", collect(&runs, &POMDP_FILES).unwrap_err());
         assert!(err.contains("file-dagger-pomdp__seed1") && err.contains("ablation"), "{err}");
+        std::fs::remove_dir_all(&root).unwrap();
+    }
+
+    #[test]
+    fn runs_copied_from_elsewhere_find_their_model_file_where_it_is_now() {
+        let root = std::env::temp_dir().join(format!("results-moved-test-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&root);
+        let runs = root.join("runs");
+        std::fs::create_dir_all(&runs).unwrap();
+        // The runs recorded a file that is not here, with its hash; it is now in `moved/`.
+        let text = "discount: 0.95\n";
+        let moved = root.join("moved");
+        std::fs::create_dir_all(&moved).unwrap();
+        let model = moved.join("maze.pomdp");
+        std::fs::write(&model, text).unwrap();
+        std::fs::write(
+            moved.join("maze.references.json"),
+            r#"[{"label": "SARSOP", "level": 0.5, "source": "a test"}]"#,
+        )
+        .unwrap();
+        let gone = root.join("trained-here").join("maze.pomdp");
+        let fnv = crate::run::fnv_hex(text.as_bytes());
+        let config = serde_json::json!({"pomdp": {"file": gone.display().to_string(), "file_fnv": fnv}});
+        fake_run_with(&runs, "file-pomdp-expert", 0, 0.0, &config, Some(0.5));
+        fake_run_with(&runs, "file-dagger-pomdp", 0, 0.0, &config, Some(0.45));
+        let out = root.join("out");
+        // Where they were trained, the references are not to be found.
+        let results = write_all(&runs, &out, "test", &POMDP_FILES, None).unwrap();
+        assert!(results.references.is_empty());
+        // Pointed at the file where it is now, the table has them.
+        let at = model.display().to_string();
+        let results = write_all(&runs, &out, "test", &POMDP_FILES, Some(&at)).unwrap();
+        assert_eq!(results.problem, "maze.pomdp");
+        let labels: Vec<&str> = results.references.iter().map(|r| r.label.as_str()).collect();
+        assert_eq!(labels, ["SARSOP"]);
+        assert!((results.agents[1].pct_of_reference["SARSOP"] - 90.0).abs() < 1e-9);
+        // Another file of the same name is not theirs, and a Finger table reads no model file.
+        std::fs::write(&model, "discount: 0.9\n").unwrap();
+        let err = format!("{:#}", write_all(&runs, &out, "test", &POMDP_FILES, Some(&at)).unwrap_err());
+        assert!(err.contains("is not the model the run played") && err.contains(&fnv), "{err}");
+        fake_run(&runs, "pomdp-expert", 0, 1.0);
+        let err = format!("{:#}", write_all(&runs, &out, "test", &FINGER, Some(&at)).unwrap_err());
+        assert!(err.contains("reads no model file"), "{err}");
         std::fs::remove_dir_all(&root).unwrap();
     }
 

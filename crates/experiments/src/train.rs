@@ -106,9 +106,13 @@ pub struct EvalArgs {
     #[arg(long)]
     pub seed: Option<u64>,
     /// Also play the scripted sweep and the straight full-information solution on the same
-    /// episodes, and print their figures beside the agent's.
+    /// episodes, and print their figures beside the agent's (Finger runs only).
     #[arg(long)]
     pub compare: bool,
+    /// Where the model file of a `file-*` run is now (`pomdp:FILE`), for a run copied from
+    /// where it was trained; it must be the file the run recorded (its hash).
+    #[arg(long, value_name = "pomdp:FILE")]
+    pub domain: Option<String>,
 }
 
 use crate::contract::eval_seed;
@@ -568,13 +572,22 @@ struct EvalLine<'a> {
     straight_full_information: Option<Baseline>,
 }
 
-/// Loads a run's trainer at its latest checkpoint.
-pub fn load_trainer(dir: &Path) -> Result<(RunDir, Manifest, Box<dyn Trainer>)> {
+/// Loads a run's trainer at its latest checkpoint. With `model_file` (`pomdp:FILE`), the run
+/// of a model file reads it from there, checked to be the file it recorded: a run copied
+/// from where it was trained.
+pub fn load_trainer(dir: &Path, model_file: Option<&str>) -> Result<(RunDir, Manifest, Box<dyn Trainer>)> {
     let run = RunDir::open(dir)?;
     let m = run.manifest()?;
     let agent = registry::find(&m.agent)?;
-    let text = std::fs::read_to_string(run.path().join("config.json"))
+    let mut text = std::fs::read_to_string(run.path().join("config.json"))
         .with_context(|| format!("reading {}/config.json", run.path().display()))?;
+    if let Some(domain) = model_file {
+        let file = crate::pomdp_file::model_file_arg(domain)?;
+        let mut config: serde_json::Value = serde_json::from_str(&text)
+            .with_context(|| format!("reading {}/config.json", run.path().display()))?;
+        agent.domain().relocate(&mut config, &file).with_context(|| format!("--domain {domain}"))?;
+        text = config.to_string();
+    }
     let resolved = agent.resolve(Some(&text), &format!("{}/config.json", dir.display()), None)?;
     let expert = m.expert.as_ref().map(PathBuf::from);
     let mut trainer = agent.build(&resolved.json, m.seed, expert.as_deref())?;
@@ -590,7 +603,14 @@ pub fn load_trainer(dir: &Path) -> Result<(RunDir, Manifest, Box<dyn Trainer>)> 
 /// Runs `experiments eval`: one JSON line on stdout.
 pub fn eval(args: &EvalArgs) -> Result<()> {
     ensure!(args.episodes > 0, "--episodes must be at least 1");
-    let (_, m, mut trainer) = load_trainer(&args.dir)?;
+    let (_, m, mut trainer) = load_trainer(&args.dir, args.domain.as_deref())?;
+    let domain = registry::find(&m.agent)?.domain();
+    ensure!(
+        !args.compare || domain == &crate::finger::FINGER as &dyn crate::contract::Domain,
+        "--compare plays Finger's scripted policies, and {} plays {}",
+        m.agent,
+        domain.name()
+    );
     let seed = args.seed.unwrap_or(eval_seed(m.seed));
     let e = trainer.evaluate(args.episodes, seed, args.greedy)?;
     let summary = EvalSummary {

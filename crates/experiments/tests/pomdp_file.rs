@@ -3,7 +3,8 @@
 //! discounted return; DAgger learns from each expert run (16-step and full history) and
 //! behaviour cloning from the POMDP expert's; a bad file
 //! is refused with its line before any run directory exists; DAgger refuses an expert of
-//! another file, and a run refuses a file that changed under it.
+//! another file, and a run refuses a file that changed under it, unless pointed at its own
+//! file where it is now.
 
 mod common;
 
@@ -178,6 +179,15 @@ fn the_file_agents_train_imitate_and_report_the_discounted_return() {
         d.join("g").to_str().unwrap(),
     ]);
     assert!(refused(&o).contains("--domain pomdp:FILE"));
+    // A run evaluated again reads its file, the one it recorded.
+    let expert_dir = d.join("file-mdp-expert");
+    let eval = |extra: &[&str]| {
+        let mut args = vec!["eval", expert_dir.to_str().unwrap(), "--episodes", "20", "--greedy"];
+        args.extend_from_slice(extra);
+        run(&args)
+    };
+    let before = ok(eval(&[])).stdout;
+    assert!(refused(&eval(&["--compare"])).contains("Finger's scripted policies"));
     // The expert's file changed since it was trained: DAgger on the changed file is refused
     // (its hash is no longer the expert's).
     std::fs::write(&file, tiger().replace("-100", "-50")).unwrap();
@@ -195,5 +205,14 @@ fn the_file_agents_train_imitate_and_report_the_discounted_return() {
         d.join("changed").to_str().unwrap(),
     ]);
     assert!(refused(&o).contains("another file"));
+    // So is the expert's own evaluation, and pointing it at another file; pointed at its own
+    // file, copied elsewhere, it evaluates as before.
+    let err = refused(&eval(&[]));
+    assert!(err.contains("changed since"), "{err}");
+    let err = refused(&eval(&["--domain", &domain]));
+    assert!(err.contains("is not the model the run played"), "{err}");
+    std::fs::create_dir_all(d.join("moved")).unwrap();
+    let moved = format!("pomdp:{}", write(&d.join("moved"), "tiger.pomdp", &tiger()));
+    assert_eq!(ok(eval(&["--domain", &moved])).stdout, before);
     std::fs::remove_dir_all(&d).unwrap();
 }
