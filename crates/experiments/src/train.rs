@@ -113,6 +113,10 @@ pub struct EvalArgs {
     /// where it was trained; it must be the file the run recorded (its hash).
     #[arg(long, value_name = "pomdp:FILE")]
     pub domain: Option<String>,
+    /// Where the expert run of an imitation run is now (default: the directory its manifest
+    /// records); the trainer is rebuilt with it.
+    #[arg(long, value_name = "DIR")]
+    pub expert: Option<PathBuf>,
 }
 
 use crate::contract::eval_seed;
@@ -572,16 +576,25 @@ struct EvalLine<'a> {
     straight_full_information: Option<Baseline>,
 }
 
-/// Loads a run's trainer at its latest checkpoint. With `model_file` (`pomdp:FILE`), the run
-/// of a model file reads it from there, checked to be the file it recorded: a run copied
-/// from where it was trained.
-pub fn load_trainer(dir: &Path, model_file: Option<&str>) -> Result<(RunDir, Manifest, Box<dyn Trainer>)> {
+/// Where a run's files are now, for a run copied from where it was trained: its model file
+/// (`pomdp:FILE`, checked to be the file it recorded) and the expert run it imitated.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Moved<'a> {
+    /// The model file of a run of a `.pomdp` file (`--domain pomdp:FILE`).
+    pub model_file: Option<&'a str>,
+    /// The expert run of an imitation run (`--expert DIR`).
+    pub expert: Option<&'a Path>,
+}
+
+/// Loads a run's trainer at its latest checkpoint, with its files where `moved` says they are
+/// now (by default where its config and manifest recorded them).
+pub fn load_trainer(dir: &Path, moved: Moved<'_>) -> Result<(RunDir, Manifest, Box<dyn Trainer>)> {
     let run = RunDir::open(dir)?;
     let m = run.manifest()?;
     let agent = registry::find(&m.agent)?;
     let mut text = std::fs::read_to_string(run.path().join("config.json"))
         .with_context(|| format!("reading {}/config.json", run.path().display()))?;
-    if let Some(domain) = model_file {
+    if let Some(domain) = moved.model_file {
         let file = crate::pomdp_file::model_file_arg(domain)?;
         let mut config: serde_json::Value = serde_json::from_str(&text)
             .with_context(|| format!("reading {}/config.json", run.path().display()))?;
@@ -589,7 +602,20 @@ pub fn load_trainer(dir: &Path, model_file: Option<&str>) -> Result<(RunDir, Man
         text = config.to_string();
     }
     let resolved = agent.resolve(Some(&text), &format!("{}/config.json", dir.display()), None)?;
-    let expert = m.expert.as_ref().map(PathBuf::from);
+    let expert = match (moved.expert, &m.expert) {
+        (Some(e), _) => Some(e.to_path_buf()),
+        (None, Some(e)) => {
+            let e = PathBuf::from(e);
+            ensure!(
+                e.is_dir(),
+                "the expert run {} that {} imitates is not there: pass --expert DIR to say where it is now",
+                e.display(),
+                dir.display()
+            );
+            Some(e)
+        }
+        (None, None) => None,
+    };
     let mut trainer = agent.build(&resolved.json, m.seed, expert.as_deref())?;
     if !checkpoint_path(&run).is_file() {
         bail!("{} has no checkpoint yet", dir.display());
@@ -603,7 +629,8 @@ pub fn load_trainer(dir: &Path, model_file: Option<&str>) -> Result<(RunDir, Man
 /// Runs `experiments eval`: one JSON line on stdout.
 pub fn eval(args: &EvalArgs) -> Result<()> {
     ensure!(args.episodes > 0, "--episodes must be at least 1");
-    let (_, m, mut trainer) = load_trainer(&args.dir, args.domain.as_deref())?;
+    let moved = Moved { model_file: args.domain.as_deref(), expert: args.expert.as_deref() };
+    let (_, m, mut trainer) = load_trainer(&args.dir, moved)?;
     let domain = registry::find(&m.agent)?.domain();
     ensure!(
         !args.compare || domain == &crate::finger::FINGER as &dyn crate::contract::Domain,

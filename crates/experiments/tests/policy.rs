@@ -63,7 +63,7 @@ fn play_all(p: &mut dyn FingerPolicy, n: u64, seed: u64) -> Vec<Played> {
 /// batched evaluation) and on single episodes of other seeds (its evaluation of one).
 fn check_against_trainer(dir: &Path, mode: ActMode, n: u64, seed: u64) {
     let greedy = mode == ActMode::Greedy;
-    let (_, _, mut trainer) = load_trainer(dir, None).unwrap();
+    let (_, _, mut trainer) = load_trainer(dir, Default::default()).unwrap();
     let mut p = policy::load(dir, mode).unwrap();
     let stats = trainer.evaluate(n, seed, greedy).unwrap();
     let played = play_all(p.as_mut(), n, seed);

@@ -179,6 +179,23 @@ fn the_file_agents_train_imitate_and_report_the_discounted_return() {
         d.join("g").to_str().unwrap(),
     ]);
     assert!(refused(&o).contains("--domain pomdp:FILE"));
+    // An imitation run is evaluated with its trainer, rebuilt from its expert run: one that
+    // moved is named where it is now.
+    let learner = d.join("file-dagger-pomdp-16");
+    let eval_learner = |extra: &[&str]| {
+        let mut args = vec!["eval", learner.to_str().unwrap(), "--episodes", "20", "--greedy"];
+        args.extend_from_slice(extra);
+        run(&args)
+    };
+    let learner_before = ok(eval_learner(&[])).stdout;
+    let moved_expert = d.join("moved-expert");
+    std::fs::rename(d.join("file-pomdp-expert"), &moved_expert).unwrap();
+    let err = refused(&eval_learner(&[]));
+    assert!(err.contains("is not there") && err.contains("--expert DIR"), "{err}");
+    assert_eq!(ok(eval_learner(&["--expert", moved_expert.to_str().unwrap()])).stdout, learner_before);
+    let err = refused(&eval_learner(&["--expert", d.join("file-mdp-expert").to_str().unwrap()]));
+    assert!(err.contains("holds a file-mdp-expert run"), "{err}");
+    std::fs::rename(&moved_expert, d.join("file-pomdp-expert")).unwrap();
     // A run evaluated again reads its file, the one it recorded.
     let expert_dir = d.join("file-mdp-expert");
     let eval = |extra: &[&str]| {
