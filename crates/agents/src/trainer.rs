@@ -86,6 +86,11 @@ pub struct EvalStats {
     /// Mean discounted return `Σ γ^t r_t`, for a domain measured by it (its environments
     /// name `γ`: [`rl_core::Env::discount`]); `None` otherwise.
     pub mean_discounted_return: Option<f64>,
+    /// The standard error of [`EvalStats::mean_discounted_return`]: the standard deviation
+    /// of the episodes' discounted returns over `√episodes`; `None` without that mean or with
+    /// fewer than two episodes.
+    #[serde(default)]
+    pub discounted_return_stderr: Option<f64>,
 }
 
 /// One trainable agent, as the command line drives it.
@@ -235,7 +240,7 @@ pub fn evaluate_batched<E: Env>(
     }
     let gamma = envs.first().and_then(|e| e.discount());
     let (mut successes, mut truncations, mut total_len, mut total_ret) = (0u64, 0u64, 0u64, 0.0f64);
-    let mut total_discounted = 0.0f64;
+    let (mut total_discounted, mut total_discounted_sq) = (0.0f64, 0.0f64);
     let mut actions = vec![0usize; envs.len()];
     while !envs.is_empty() {
         let rows = envs.len();
@@ -265,7 +270,9 @@ pub fn evaluate_batched<E: Env>(
             total_len += lengths[j];
             total_ret += returns[j];
             // An environment that shapes its step rewards knows the problem's own return.
-            total_discounted += envs[j].discounted_return().unwrap_or(discounted[j].0);
+            let d = envs[j].discounted_return().unwrap_or(discounted[j].0);
+            total_discounted += d;
+            total_discounted_sq += d * d;
             if next < episodes {
                 obs[j] = envs[j].reset(Some(eval_episode_seed(seed, next))).map_err(AgentsError::env)?;
                 ids[j] = next;
@@ -290,6 +297,10 @@ pub fn evaluate_batched<E: Env>(
         }
     }
     let n = episodes.max(1) as f64;
+    let stderr = (episodes > 1).then(|| {
+        let variance = (total_discounted_sq - total_discounted * total_discounted / n) / (n - 1.0);
+        (variance.max(0.0) / n).sqrt()
+    });
     Ok(EvalStats {
         episodes,
         successes,
@@ -298,5 +309,67 @@ pub fn evaluate_batched<E: Env>(
         mean_length: total_len as f64 / n,
         mean_return: total_ret / n,
         mean_discounted_return: gamma.map(|_| total_discounted / n),
+        discounted_return_stderr: gamma.and(stderr),
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// One step whose reward, 0 to 3, is drawn from the reset seed; γ = 0.5.
+    struct Draw {
+        reward: f32,
+    }
+
+    #[derive(Clone, Debug)]
+    struct Nothing;
+
+    impl rl_core::Observation for Nothing {
+        fn write_features(&self, _out: &mut [f32]) {}
+    }
+
+    impl Env for Draw {
+        type Obs = Nothing;
+        type Error = std::convert::Infallible;
+        fn spec(&self) -> rl_core::EnvSpec {
+            rl_core::EnvSpec { obs_dim: 0, n_actions: 1, max_steps: 1 }
+        }
+        fn reset(&mut self, seed: Option<u64>) -> Result<Nothing, Self::Error> {
+            self.reward = (seed.unwrap_or(0) % 4) as f32;
+            Ok(Nothing)
+        }
+        fn step(&mut self, _action: usize) -> Result<rl_core::Step<Nothing>, Self::Error> {
+            Ok(rl_core::Step { obs: Nothing, reward: self.reward, terminated: true, truncated: false })
+        }
+        fn discount(&self) -> Option<f64> {
+            Some(0.5)
+        }
+    }
+
+    #[test]
+    fn the_evaluation_reports_the_mean_discounted_return_and_its_standard_error() {
+        let (episodes, seed) = (50u64, 9u64);
+        let returns: Vec<f64> = (0..episodes).map(|i| (eval_episode_seed(seed, i) % 4) as f64).collect();
+        let n = episodes as f64;
+        let mean = returns.iter().sum::<f64>() / n;
+        let sd = (returns.iter().map(|r| (r - mean).powi(2)).sum::<f64>() / (n - 1.0)).sqrt();
+        assert!(sd > 0.5, "the seeds draw different rewards: {returns:?}");
+        for width in [1, 7, 64] {
+            let e = evaluate_batched(&|| Draw { reward: 0.0 }, episodes, seed, width, |b, out| {
+                assert_eq!(b.envs.len(), out.len());
+                out.fill(0);
+                Ok(())
+            })
+            .unwrap();
+            assert!((e.mean_discounted_return.unwrap() - mean).abs() < 1e-12);
+            assert!((e.discounted_return_stderr.unwrap() - sd / n.sqrt()).abs() < 1e-12);
+        }
+        let one = evaluate_batched(&|| Draw { reward: 0.0 }, 1, seed, 1, |_, out| {
+            out.fill(0);
+            Ok(())
+        })
+        .unwrap();
+        assert_eq!(one.discounted_return_stderr, None, "one episode has no spread");
+    }
 }

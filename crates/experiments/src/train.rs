@@ -570,6 +570,9 @@ struct EvalLine<'a> {
     summary: &'a EvalSummary,
     /// Episodes cut off by the time limit (the other failures pushed a wrong bump).
     truncations: u64,
+    /// The standard error of the mean discounted return, where the domain measures one.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    discounted_return_stderr: Option<f64>,
     #[serde(skip_serializing_if = "Option::is_none")]
     scripted_sweep: Option<Baseline>,
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -657,6 +660,7 @@ pub fn eval(args: &EvalArgs) -> Result<()> {
     let line = EvalLine {
         summary: &summary,
         truncations: e.truncations,
+        discounted_return_stderr: e.discounted_return_stderr,
         scripted_sweep: args.compare.then(|| baseline(Scripted::Sweep)).transpose()?,
         straight_full_information: args.compare.then(|| baseline(Scripted::Straight)).transpose()?,
     };
