@@ -204,6 +204,9 @@ fn the_file_agents_train_imitate_and_report_the_discounted_return() {
         run(&args)
     };
     let before = ok(eval(&[])).stdout;
+    let line: serde_json::Value = serde_json::from_slice(&before).unwrap();
+    let stderr = line["discounted_return_stderr"].as_f64().unwrap();
+    assert!(stderr.is_finite() && stderr >= 0.0, "{line}");
     assert!(refused(&eval(&["--compare"])).contains("Finger's scripted policies"));
     // The expert's file changed since it was trained: DAgger on the changed file is refused
     // (its hash is no longer the expert's).
