@@ -181,12 +181,13 @@ fn the_file_agents_train_imitate_and_report_the_discounted_return() {
     assert!(refused(&o).contains("--domain pomdp:FILE"));
     // An imitation run is evaluated with its trainer, rebuilt from its expert run: one that
     // moved is named where it is now.
-    let learner = d.join("file-dagger-pomdp-16");
-    let eval_learner = |extra: &[&str]| {
-        let mut args = vec!["eval", learner.to_str().unwrap(), "--episodes", "20", "--greedy"];
+    let eval_of = |dir: &Path, extra: &[&str]| {
+        let mut args = vec!["eval", dir.to_str().unwrap(), "--episodes", "20", "--greedy"];
         args.extend_from_slice(extra);
         run(&args)
     };
+    let learner = d.join("file-dagger-pomdp-16");
+    let eval_learner = |extra: &[&str]| eval_of(&learner, extra);
     let learner_before = ok(eval_learner(&[])).stdout;
     let moved_expert = d.join("moved-expert");
     std::fs::rename(d.join("file-pomdp-expert"), &moved_expert).unwrap();
@@ -198,11 +199,7 @@ fn the_file_agents_train_imitate_and_report_the_discounted_return() {
     std::fs::rename(&moved_expert, d.join("file-pomdp-expert")).unwrap();
     // A run evaluated again reads its file, the one it recorded.
     let expert_dir = d.join("file-mdp-expert");
-    let eval = |extra: &[&str]| {
-        let mut args = vec!["eval", expert_dir.to_str().unwrap(), "--episodes", "20", "--greedy"];
-        args.extend_from_slice(extra);
-        run(&args)
-    };
+    let eval = |extra: &[&str]| eval_of(&expert_dir, extra);
     let before = ok(eval(&[])).stdout;
     let line: serde_json::Value = serde_json::from_slice(&before).unwrap();
     let stderr = line["discounted_return_stderr"].as_f64().unwrap();
