@@ -632,15 +632,18 @@ pub fn load_trainer(dir: &Path, moved: Moved<'_>) -> Result<(RunDir, Manifest, B
 /// Runs `experiments eval`: one JSON line on stdout.
 pub fn eval(args: &EvalArgs) -> Result<()> {
     ensure!(args.episodes > 0, "--episodes must be at least 1");
+    if args.compare {
+        // Refused before the checkpoint is read: the scripted policies exist for Finger only.
+        let agent = RunDir::open(&args.dir)?.manifest()?.agent;
+        let domain = registry::find(&agent)?.domain();
+        ensure!(
+            domain == &crate::finger::FINGER as &dyn crate::contract::Domain,
+            "--compare plays Finger's scripted policies, and {agent} plays {}",
+            domain.name()
+        );
+    }
     let moved = Moved { model_file: args.domain.as_deref(), expert: args.expert.as_deref() };
     let (_, m, mut trainer) = load_trainer(&args.dir, moved)?;
-    let domain = registry::find(&m.agent)?.domain();
-    ensure!(
-        !args.compare || domain == &crate::finger::FINGER as &dyn crate::contract::Domain,
-        "--compare plays Finger's scripted policies, and {} plays {}",
-        m.agent,
-        domain.name()
-    );
     let seed = args.seed.unwrap_or(eval_seed(m.seed));
     let e = trainer.evaluate(args.episodes, seed, args.greedy)?;
     let summary = EvalSummary {
