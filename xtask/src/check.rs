@@ -95,6 +95,7 @@ struct AgentRow {
     env_steps: Spread,
     wall_s: Spread,
     eval_episodes: u64,
+    final_return_halfwidth: Option<f64>,
     #[allow(dead_code, reason = "checked by its type only")]
     eval_greedy: bool,
     paper_claim: String,
@@ -208,6 +209,13 @@ fn check_json(path: &Path, rows: &[String]) -> Result<Results> {
         ensure!(!a.commits.is_empty() && !a.paper_claim.is_empty(), "{}: no commit or no claim", a.agent);
         if let Some(p) = a.pct_of_pomdp_expert {
             ensure!(p.is_finite() && (discounted || p >= 0.0), "{}: % of expert {p}", a.agent);
+        }
+        if let Some(h) = a.final_return_halfwidth {
+            ensure!(
+                discounted && h.is_finite() && h >= 0.0,
+                "{}: each seed's ±{h} in a table of success",
+                a.agent
+            );
         }
     }
     Ok(r)
@@ -496,7 +504,22 @@ mod tests {
         .unwrap();
         assert_eq!(config["pomdp"]["file"], tiger.display().to_string());
         let md = std::fs::read_to_string(dir.join("results.md")).unwrap();
-        assert!(md.starts_with("# tiger.pomdp results"), "{md}");
+        assert!(md.starts_with("# tiger.pomdp results") && md.contains(" greedy, each seed ±"), "{md}");
+        // Each row says how finely its runs' episodes resolve a seed's return, and a width
+        // that cannot be is refused.
+        let path = dir.join("results.json");
+        let text = std::fs::read_to_string(&path).unwrap();
+        let mut results: serde_json::Value = serde_json::from_str(&text).unwrap();
+        let rows = results["agents"].as_array_mut().unwrap();
+        assert!(
+            rows.iter().all(|a| a["final_return_halfwidth"].as_f64().is_some_and(|h| h >= 0.0)),
+            "{text}"
+        );
+        rows[0]["final_return_halfwidth"] = (-1.0).into();
+        std::fs::write(&path, results.to_string()).unwrap();
+        let err = format!("{:#}", check_results_dir(&dir).unwrap_err());
+        assert!(err.contains("each seed's ±-1"), "{err}");
+        std::fs::write(&path, text).unwrap();
         // A domain of files needs its files, and a domain of none refuses them.
         args.files.clear();
         let err = format!("{:#}", reproduce::run(&args).unwrap_err());

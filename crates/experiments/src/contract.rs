@@ -112,6 +112,11 @@ pub trait AgentConfig: Serialize + DeserializeOwned + Default + Clone + Send + S
 /// `Σ γ^t r_t`, for the domains measured by it.
 pub const DISCOUNTED_RETURN: &str = "eval/discounted_return";
 
+/// The manifest metric of the standard error of a final evaluation's [`DISCOUNTED_RETURN`]
+/// (the episodes' standard deviation over the square root of their number): how finely that
+/// run's episodes resolve its mean.
+pub const DISCOUNTED_RETURN_STDERR: &str = "eval/discounted_return_stderr";
+
 /// Command-line overrides applied over a config file.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct Overrides {

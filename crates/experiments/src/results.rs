@@ -17,7 +17,7 @@ use serde::Serialize;
 
 use agents::profile::PhaseTimes;
 
-use crate::contract::{self, DISCOUNTED_RETURN, Domain, Measure, ReferenceValue};
+use crate::contract::{self, DISCOUNTED_RETURN, DISCOUNTED_RETURN_STDERR, Domain, Measure, ReferenceValue};
 use crate::curve;
 use crate::figures::{self, AgentCurves, LegendCorner, Reference, RowStyle, YAxis};
 use crate::registry;
@@ -72,6 +72,11 @@ pub struct AgentResult {
     pub plateau: Vec<Option<stats::Plateau>>,
     /// Episodes of each final evaluation.
     pub eval_episodes: u64,
+    /// The widest 95 % half-width (1.96 standard errors) of a run's final discounted return
+    /// among the row's runs: how finely its episodes resolve one seed's figure. `None` unless
+    /// every run recorded [`DISCOUNTED_RETURN_STDERR`].
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub final_return_halfwidth: Option<f64>,
     /// Whether the final evaluation was greedy.
     pub eval_greedy: bool,
     /// What the paper reports for this row.
@@ -344,6 +349,15 @@ fn table(
                 runs.iter().map(|r| run_plateau(&r.dir)).collect::<Result<_>>()?
             },
             eval_episodes: evals.first().map_or(0, |e| e.episodes),
+            final_return_halfwidth: if discounted && evals.len() == runs.len() {
+                evals
+                    .iter()
+                    .map(|e| e.metrics.get(DISCOUNTED_RETURN_STDERR).map(|se| 1.96 * se))
+                    .collect::<Option<Vec<f64>>>()
+                    .map(|h| h.into_iter().fold(0.0, f64::max))
+            } else {
+                None
+            },
             eval_greedy: evals.first().is_some_and(|e| e.greedy),
             paper_claim: row.claim.to_string(),
             commits: {
@@ -490,9 +504,10 @@ fn return_table(results: &Results, s: &mut String) {
         for r in &results.references {
             let _ = write!(row, " {} |", pct(a.pct_of_reference.get(&r.label).copied()));
         }
+        let resolution = a.final_return_halfwidth.map_or(String::new(), |h| format!(", each seed ±{h:.3}"));
         let _ = write!(
             row,
-            " {:.1}% | {:.1} | {:.0} | {:.0} s | {} {} | {} |",
+            " {:.1}% | {:.1} | {:.0} | {:.0} s | {} {}{resolution} | {} |",
             100.0 * a.final_success.mean,
             a.final_mean_length.mean,
             a.env_steps.mean,
@@ -521,7 +536,7 @@ fn return_table(results: &Results, s: &mut String) {
     }
     let _ = writeln!(
         s,
-        "\nThe final evaluation of each run: that many episodes per seed, from start states drawn with the run's evaluation seed, rewards as the problem defines them (no training shaping). Success rate: episodes that end with a positive return (RockSample: the exit east). Seeds: {}.",
+        "\nThe final evaluation of each run: that many episodes per seed, from start states drawn with the run's evaluation seed, rewards as the problem defines them (no training shaping); \"each seed ±h\" is the widest 95% interval of one run's mean over those episodes (1.96 standard errors), where every run recorded it. Success rate: episodes that end with a positive return (RockSample: the exit east). Seeds: {}.",
         seeds_line(results)
     );
 }
@@ -737,7 +752,16 @@ mod tests {
             episodes: 1000,
             seed: 77,
             greedy: true,
-            metrics: ret.map(|r| (DISCOUNTED_RETURN.to_string(), r)).into_iter().collect(),
+            // A standard error of 0.01 per run, 0.02 at seed 1: the table shows the widest.
+            metrics: ret
+                .into_iter()
+                .flat_map(|r| {
+                    [
+                        (DISCOUNTED_RETURN.to_string(), r),
+                        (DISCOUNTED_RETURN_STDERR.to_string(), 0.01 * (1 + seed % 2) as f64),
+                    ]
+                })
+                .collect(),
         });
         m.profile = Some(PhaseTimes { env_s: 0.5, act_s: 0.25, update_s: 0.25, ..PhaseTimes::default() });
         m.final_eval_s = Some(0.5);
@@ -846,7 +870,10 @@ mod tests {
         assert!((dagger.pct_of_pomdp_expert.unwrap() - 90.0).abs() < 1e-9);
         assert!((dagger.pct_of_reference["SARSOP"] - 90.0).abs() < 1e-9);
         assert!(dagger.plateau.is_empty());
+        assert!((dagger.final_return_halfwidth.unwrap() - 0.0196).abs() < 1e-12);
+        assert!((results.agents[0].final_return_halfwidth.unwrap() - 0.0392).abs() < 1e-12);
         let md = std::fs::read_to_string(out.join("results.md")).unwrap();
+        assert!(md.contains("| 1000 greedy, each seed ±0.039 |"), "{md}");
         assert!(md.starts_with("# maze.pomdp results"), "{md}");
         assert!(md.contains("| % of SARSOP | % of QMDP policy |"), "{md}");
         assert!(
@@ -855,6 +882,12 @@ mod tests {
         );
         // The references are rows of their own, measured against the expert and each other.
         assert!(md.contains("| QMDP policy (reference) | 0.100 | – | 20.0% | 20.0% | 100.0% |"), "{md}");
+        // A run from before the standard error was recorded leaves its row without one.
+        let run = RunDir::open(&runs.join("file-dagger-pomdp__seed0")).unwrap();
+        let mut m = run.manifest().unwrap();
+        m.final_eval.as_mut().unwrap().metrics.remove(DISCOUNTED_RETURN_STDERR);
+        run.write_manifest(&m).unwrap();
+        assert_eq!(collect(&runs, &POMDP_FILES).unwrap().agents[1].final_return_halfwidth, None);
         assert!(out.join("pomdp.png").is_file());
         let svg = std::fs::read_to_string(out.join("pomdp.svg")).unwrap();
         assert!(svg.contains("discounted return") && svg.contains("SARSOP 0.50"), "no axis or reference");

@@ -121,7 +121,7 @@ pub struct EvalArgs {
 
 use crate::contract::eval_seed;
 
-use crate::contract::DISCOUNTED_RETURN;
+use crate::contract::{DISCOUNTED_RETURN, DISCOUNTED_RETURN_STDERR};
 
 fn read_config(path: Option<&Path>) -> Result<Option<String>> {
     path.map(|p| std::fs::read_to_string(p).with_context(|| format!("reading config {}", p.display())))
@@ -526,6 +526,9 @@ fn execute(run: &RunDir, agent: &dyn Agent, resolved: &Resolved, seed: u64, read
         .collect();
     if let (true, Some(r)) = (discounted, e.mean_discounted_return) {
         metrics.insert(DISCOUNTED_RETURN.to_string(), r);
+        if let Some(se) = e.discounted_return_stderr {
+            metrics.insert(DISCOUNTED_RETURN_STDERR.to_string(), se);
+        }
     }
     let summary = EvalSummary {
         agent: agent.name().to_string(),

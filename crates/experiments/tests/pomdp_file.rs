@@ -29,11 +29,14 @@ const DAGGER: &str = r#"{
 }"#;
 
 /// The final evaluation's mean discounted return, checked against what any Tiger policy can
-/// score in 20 steps (every step is worth between −100 and 10).
+/// score in 20 steps (every step is worth between −100 and 10), with its standard error.
 fn discounted(dir: &Path) -> f64 {
-    let r = manifest(dir)["final_eval"]["metrics"]["eval/discounted_return"].as_f64().unwrap();
+    let metrics = &manifest(dir)["final_eval"]["metrics"];
+    let r = metrics["eval/discounted_return"].as_f64().unwrap();
     let steps = (1.0 - 0.95f64.powi(20)) / 0.05;
     assert!((-100.0 * steps..=10.0 * steps).contains(&r), "{r}");
+    let se = metrics["eval/discounted_return_stderr"].as_f64().unwrap();
+    assert!((0.0..=110.0 * steps).contains(&se), "{se}");
     let curve = std::fs::read_to_string(dir.join("curve.csv")).unwrap();
     assert!(curve.lines().next().unwrap().ends_with(",eval/discounted_return"), "{curve}");
     r
