@@ -60,6 +60,10 @@ pub enum AgentsError {
     /// The environment refused a call (an IO error on a robot, a bug in a simulator).
     #[error("environment: {0}")]
     Env(Box<dyn std::error::Error + Send + Sync + 'static>),
+    /// A DAgger trainer built without its expert ([`crate::dagger::NoExpert`]) was asked
+    /// for a label: it can evaluate and restore its learner, not train it.
+    #[error("no expert to label with: this trainer was built to evaluate its learner, not to train it")]
+    NoExpert,
     /// Training produced a value that is not finite (logits, a loss): the run diverged.
     #[error("training diverged: {what}")]
     Diverged {

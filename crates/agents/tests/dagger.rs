@@ -6,12 +6,14 @@
 mod cue_recall;
 
 use agents::Checkpoint;
-use agents::dagger::{BcScratch, BetaSchedule, Dagger, DaggerConfig, EpisodeRecord, Targets, bc_update};
+use agents::dagger::{
+    BcScratch, BetaSchedule, Dagger, DaggerConfig, EpisodeRecord, NoExpert, Targets, bc_update,
+};
 use agents::history::{History, HistoryLen, window_ending_at, write_batch};
 use agents::history_policy::{HistoryMemory, HistoryScratch, head_outputs};
 use agents::nn::HeadRows;
 use agents::trainer::Trainer;
-use agents::{Adam, AdamConfig, LstmPolicy, SeqInput};
+use agents::{Adam, AdamConfig, AgentsError, LstmPolicy, SeqInput};
 use cue_recall::{CueExpert, CueRecall, expert_action};
 use rl_core::{Env, Observation, Privileged};
 
@@ -270,6 +272,27 @@ fn resumes_exactly_from_a_checkpoint() {
         let before = bits(&other);
         assert!(other.restore(&Checkpoint::from_bytes(&bytes).unwrap()).is_err());
         assert_eq!(bits(&other), before);
+    }
+}
+
+#[test]
+fn a_trainer_without_its_expert_evaluates_a_checkpoint_as_the_run_did_and_refuses_to_train() {
+    for mode in [HistoryLen::Window(16), HistoryLen::Full] {
+        let mut run = trainer(small(mode), 5);
+        for _ in 0..3 {
+            run.iterate().unwrap();
+        }
+        let ck = Checkpoint::from_bytes(&run.checkpoint().unwrap().to_bytes().unwrap()).unwrap();
+        let mut alone =
+            Dagger::new(small(mode), 5, Box::new(|| CueRecall::new(N_CUES, DELAY)), NoExpert).unwrap();
+        alone.restore(&ck).unwrap();
+        assert_eq!(alone.evaluate(300, 99, true).unwrap(), run.evaluate(300, 99, true).unwrap(), "{mode:?}");
+        assert_eq!(
+            alone.evaluate(300, 99, false).unwrap(),
+            run.evaluate(300, 99, false).unwrap(),
+            "{mode:?}"
+        );
+        assert!(matches!(alone.iterate(), Err(AgentsError::NoExpert)), "{mode:?}");
     }
 }
 

@@ -277,6 +277,10 @@ pub trait Agent: Sync {
     /// expert it imitates, checked to hold a run of [`Agent::expert`].
     fn build(&self, config: &serde_json::Value, seed: u64, expert: Option<&Path>)
     -> Result<Box<dyn Trainer>>;
+    /// The trainer that evaluates a run's checkpoint when the expert's run is not at hand:
+    /// an imitation agent's without its expert (it restores and evaluates its learner, and
+    /// refuses to train); any other agent's is its [`Agent::build`].
+    fn build_learner(&self, config: &serde_json::Value, seed: u64) -> Result<Box<dyn Trainer>>;
     /// What the policy of a run with this (resolved) config is: the network to build, where
     /// its parameters are in the checkpoint, what it reads.
     fn policy(&self, config: &serde_json::Value) -> Result<PolicySpec>;
@@ -557,6 +561,13 @@ impl<C: AgentConfig> Agent for Entry<C> {
             }
         };
         (self.build)(&c, seed, run)
+    }
+    fn build_learner(&self, config: &serde_json::Value, seed: u64) -> Result<Box<dyn Trainer>> {
+        let c = self.typed(config)?;
+        c.validate()?;
+        // An imitation entry's build without an expert run is its evaluator; every other
+        // entry's is its trainer.
+        (self.build)(&c, seed, None)
     }
     fn policy(&self, config: &serde_json::Value) -> Result<PolicySpec> {
         Ok((self.policy)(&self.typed(config)?))

@@ -14,10 +14,10 @@
 //! aggregation adds, and the gap between the two rows measures it.
 
 use agents::Trainer;
-use agents::dagger::{BetaSchedule, Dagger, DaggerConfig, Expert};
+use agents::dagger::{BetaSchedule, Dagger, DaggerConfig, Expert, NoExpert};
 use agents::history::HistoryLen;
 use agents::trainer::EnvFactory;
-use anyhow::{Context, Result, ensure};
+use anyhow::{Result, ensure};
 use rl_core::Privileged;
 use serde::{Deserialize, Serialize};
 
@@ -48,12 +48,23 @@ pub trait Imitation: AgentConfig {
         let expert = self.load_expert(run)?;
         Ok(Box::new(Dagger::new(self.dagger().clone(), seed, self.learner_env()?, expert)?))
     }
+
+    /// The same trainer without its expert ([`NoExpert`]): it restores a run's checkpoint
+    /// and evaluates the learner, and refuses to train. A config that overrides
+    /// [`Imitation::trainer`] overrides this to build the same learner.
+    fn evaluator(&self, seed: u64) -> Result<Box<dyn Trainer>> {
+        Ok(Box::new(Dagger::new(self.dagger().clone(), seed, self.learner_env()?, NoExpert)?))
+    }
 }
 
-/// Builds DAgger's trainer on any domain's imitation config (an entry's `build`).
+/// Builds DAgger's trainer on any domain's imitation config (an entry's `build`); without an
+/// expert run, the trainer that only evaluates ([`Imitation::evaluator`]: the registry asks
+/// for it by [`crate::contract::Agent::build_learner`] only).
 pub fn build<C: Imitation>(c: &C, seed: u64, run: Option<ExpertRun<'_>>) -> Result<Box<dyn Trainer>> {
-    let run = run.context("DAgger imitates an expert run: pass --expert RUN_DIR")?;
-    c.trainer(seed, run)
+    match run {
+        Some(run) => c.trainer(seed, run),
+        None => c.evaluator(seed),
+    }
 }
 
 /// The β of behaviour cloning: the expert plays every rollout.
@@ -110,6 +121,5 @@ impl<C: Imitation> AgentConfig for Bc<C> {
 
 /// Builds behaviour cloning's trainer on any domain's imitation config (an entry's `build`).
 pub fn build_bc<C: Imitation>(c: &Bc<C>, seed: u64, run: Option<ExpertRun<'_>>) -> Result<Box<dyn Trainer>> {
-    let run = run.context("behaviour cloning imitates an expert run: pass --expert RUN_DIR")?;
-    c.0.trainer(seed, run)
+    build(&c.0, seed, run)
 }

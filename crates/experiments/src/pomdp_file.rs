@@ -29,7 +29,7 @@ use agents::MlpShape;
 use agents::Trainer;
 use agents::a3c::{A3c, A3cConfig};
 use agents::actor_critic::ActorCriticConfig;
-use agents::dagger::{Dagger, DaggerConfig, MlpExpert};
+use agents::dagger::{Dagger, DaggerConfig, MlpExpert, NoExpert};
 use agents::history::HistoryLen;
 use agents::trainer::{EnvFactory, Features};
 use anyhow::{Context, Result, bail, ensure};
@@ -499,6 +499,16 @@ impl Imitation for FileDaggerConfig {
             LearnerInput::Belief => {
                 let make: EnvFactory<BeliefView> = Box::new(move || BeliefView(make()));
                 Box::new(Dagger::new(self.dagger.clone(), seed, make, expert)?)
+            }
+        })
+    }
+    fn evaluator(&self, seed: u64) -> Result<Box<dyn Trainer>> {
+        let make = self.pomdp.factory(self.pomdp.load()?)?;
+        Ok(match self.learner_input {
+            LearnerInput::History => Box::new(Dagger::new(self.dagger.clone(), seed, make, NoExpert)?),
+            LearnerInput::Belief => {
+                let make: EnvFactory<BeliefView> = Box::new(move || BeliefView(make()));
+                Box::new(Dagger::new(self.dagger.clone(), seed, make, NoExpert)?)
             }
         })
     }

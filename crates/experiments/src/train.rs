@@ -113,10 +113,6 @@ pub struct EvalArgs {
     /// where it was trained; it must be the file the run recorded (its hash).
     #[arg(long, value_name = "pomdp:FILE")]
     pub domain: Option<String>,
-    /// Where the expert run of an imitation run is now (default: the directory its manifest
-    /// records); the trainer is rebuilt with it.
-    #[arg(long, value_name = "DIR")]
-    pub expert: Option<PathBuf>,
 }
 
 use crate::contract::eval_seed;
@@ -583,17 +579,18 @@ struct EvalLine<'a> {
 }
 
 /// Where a run's files are now, for a run copied from where it was trained: its model file
-/// (`pomdp:FILE`, checked to be the file it recorded) and the expert run it imitated.
+/// (`pomdp:FILE`, checked to be the file it recorded).
 #[derive(Clone, Copy, Debug, Default)]
 pub struct Moved<'a> {
     /// The model file of a run of a `.pomdp` file (`--domain pomdp:FILE`).
     pub model_file: Option<&'a str>,
-    /// The expert run of an imitation run (`--expert DIR`).
-    pub expert: Option<&'a Path>,
 }
 
-/// Loads a run's trainer at its latest checkpoint, with its files where `moved` says they are
-/// now (by default where its config and manifest recorded them).
+/// Loads a run's trainer at its latest checkpoint to evaluate it, with its files where
+/// `moved` says they are now (by default where its config recorded them). An imitation run's
+/// trainer is built without its expert ([`crate::contract::Agent::build_learner`]): the
+/// evaluation plays the learner alone, so the expert's run need not be at hand, and the
+/// trainer refuses to train.
 pub fn load_trainer(dir: &Path, moved: Moved<'_>) -> Result<(RunDir, Manifest, Box<dyn Trainer>)> {
     let run = RunDir::open(dir)?;
     let m = run.manifest()?;
@@ -608,21 +605,7 @@ pub fn load_trainer(dir: &Path, moved: Moved<'_>) -> Result<(RunDir, Manifest, B
         text = config.to_string();
     }
     let resolved = agent.resolve(Some(&text), &format!("{}/config.json", dir.display()), None)?;
-    let expert = match (moved.expert, &m.expert) {
-        (Some(e), _) => Some(e.to_path_buf()),
-        (None, Some(e)) => {
-            let e = PathBuf::from(e);
-            ensure!(
-                e.is_dir(),
-                "the expert run {} that {} imitates is not there: pass --expert DIR to say where it is now",
-                e.display(),
-                dir.display()
-            );
-            Some(e)
-        }
-        (None, None) => None,
-    };
-    let mut trainer = agent.build(&resolved.json, m.seed, expert.as_deref())?;
+    let mut trainer = agent.build_learner(&resolved.json, m.seed)?;
     if !checkpoint_path(&run).is_file() {
         bail!("{} has no checkpoint yet", dir.display());
     }
@@ -645,7 +628,7 @@ pub fn eval(args: &EvalArgs) -> Result<()> {
             domain.name()
         );
     }
-    let moved = Moved { model_file: args.domain.as_deref(), expert: args.expert.as_deref() };
+    let moved = Moved { model_file: args.domain.as_deref() };
     let (_, m, mut trainer) = load_trainer(&args.dir, moved)?;
     let seed = args.seed.unwrap_or(eval_seed(m.seed));
     let e = trainer.evaluate(args.episodes, seed, args.greedy)?;

@@ -182,8 +182,8 @@ fn the_file_agents_train_imitate_and_report_the_discounted_return() {
         d.join("g").to_str().unwrap(),
     ]);
     assert!(refused(&o).contains("--domain pomdp:FILE"));
-    // An imitation run is evaluated with its trainer, rebuilt from its expert run: one that
-    // moved is named where it is now.
+    // An imitation run's evaluation plays its learner alone: the expert's run need not be
+    // where the manifest says, or anywhere.
     let eval_of = |dir: &Path, extra: &[&str]| {
         let mut args = vec!["eval", dir.to_str().unwrap(), "--episodes", "20", "--greedy"];
         args.extend_from_slice(extra);
@@ -194,11 +194,21 @@ fn the_file_agents_train_imitate_and_report_the_discounted_return() {
     let learner_before = ok(eval_learner(&[])).stdout;
     let moved_expert = d.join("moved-expert");
     std::fs::rename(d.join("file-pomdp-expert"), &moved_expert).unwrap();
-    let err = refused(&eval_learner(&[]));
-    assert!(err.contains("is not there") && err.contains("--expert DIR"), "{err}");
-    assert_eq!(ok(eval_learner(&["--expert", moved_expert.to_str().unwrap()])).stdout, learner_before);
-    let err = refused(&eval_learner(&["--expert", d.join("file-mdp-expert").to_str().unwrap()]));
-    assert!(err.contains("holds a file-mdp-expert run"), "{err}");
+    assert_eq!(ok(eval_learner(&[])).stdout, learner_before);
+    std::fs::rename(&moved_expert, d.join("file-pomdp-expert")).unwrap();
+    // The same for the learner that reads the belief (the ablation builds its own learner):
+    // evaluated again on its final evaluation's episodes, it reads the manifest's return.
+    let belief_learner = d.join("belief-learner");
+    std::fs::rename(d.join("file-pomdp-expert"), &moved_expert).unwrap();
+    let fin = &manifest(&belief_learner)["final_eval"];
+    let episodes = fin["episodes"].to_string();
+    let mut extra = vec!["--episodes", episodes.as_str()];
+    if fin["greedy"].as_bool().unwrap() {
+        extra.push("--greedy");
+    }
+    let o = run(&[&["eval", belief_learner.to_str().unwrap()], &extra[..]].concat());
+    let line: serde_json::Value = serde_json::from_slice(&ok(o).stdout).unwrap();
+    assert_eq!(line["metrics"]["eval/discounted_return"], fin["metrics"]["eval/discounted_return"], "{line}");
     std::fs::rename(&moved_expert, d.join("file-pomdp-expert")).unwrap();
     // A run evaluated again reads its file, the one it recorded.
     let expert_dir = d.join("file-mdp-expert");
