@@ -390,22 +390,14 @@ pub trait Expert<E: Privileged>: Send {
 
 /// The expert of a DAgger trainer that only evaluates its learner: a run's checkpoint
 /// evaluated again where the expert's run is not at hand. Evaluation and validation never ask
-/// the expert; every label it is asked for is refused ([`AgentsError::NoExpert`]), so such a
-/// trainer cannot take a training step.
+/// the expert; every label it is asked for is refused ([`AgentsError::NoExpert`]; a
+/// distribution too, through [`Expert::label_distribution`]'s default), so such a trainer
+/// cannot take a training step.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct NoExpert;
 
 impl<E: Privileged> Expert<E> for NoExpert {
     fn label(&mut self, _states: &[(&E, &E::Obs)], _out: &mut [usize]) -> Result<()> {
-        Err(AgentsError::NoExpert)
-    }
-    fn label_distribution(
-        &mut self,
-        _states: &[(&E, &E::Obs)],
-        _out: &mut [usize],
-        _n_actions: usize,
-        _probs: &mut [f32],
-    ) -> Result<()> {
         Err(AgentsError::NoExpert)
     }
 }

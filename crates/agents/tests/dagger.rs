@@ -293,6 +293,11 @@ fn a_trainer_without_its_expert_evaluates_a_checkpoint_as_the_run_did_and_refuse
             "{mode:?}"
         );
         assert!(matches!(alone.iterate(), Err(AgentsError::NoExpert)), "{mode:?}");
+        // Nor does it give a distribution to train towards.
+        let distill = DaggerConfig { targets: Targets::Distribution, ..small(mode) };
+        let mut alone =
+            Dagger::new(distill, 5, Box::new(|| CueRecall::new(N_CUES, DELAY)), NoExpert).unwrap();
+        assert!(matches!(alone.iterate(), Err(AgentsError::NoExpert)), "{mode:?}");
     }
 }
 

@@ -29,7 +29,7 @@ use agents::MlpShape;
 use agents::Trainer;
 use agents::a3c::{A3c, A3cConfig};
 use agents::actor_critic::ActorCriticConfig;
-use agents::dagger::{Dagger, DaggerConfig, MlpExpert, NoExpert};
+use agents::dagger::{Dagger, DaggerConfig, Expert, MlpExpert, NoExpert};
 use agents::history::HistoryLen;
 use agents::trainer::{EnvFactory, Features};
 use anyhow::{Context, Result, bail, ensure};
@@ -493,22 +493,25 @@ impl Imitation for FileDaggerConfig {
         // The model is parsed once, for the expert's shape and the environments.
         let model = self.pomdp.load()?;
         let expert = load_expert(run, &model, &self.pomdp)?;
-        let make = self.pomdp.factory(model)?;
+        self.dagger_on(seed, self.pomdp.factory(model)?, expert)
+    }
+    fn evaluator(&self, seed: u64) -> Result<Box<dyn Trainer>> {
+        self.dagger_on(seed, self.pomdp.factory(self.pomdp.load()?)?, NoExpert)
+    }
+}
+
+impl FileDaggerConfig {
+    /// DAgger from `expert` on the learner's input this config names: the history of the
+    /// file's environments `make` builds, or their exact belief.
+    fn dagger_on<X>(&self, seed: u64, make: EnvFactory<PomdpEnv>, expert: X) -> Result<Box<dyn Trainer>>
+    where
+        X: Expert<PomdpEnv> + Expert<BeliefView> + 'static,
+    {
         Ok(match self.learner_input {
             LearnerInput::History => Box::new(Dagger::new(self.dagger.clone(), seed, make, expert)?),
             LearnerInput::Belief => {
                 let make: EnvFactory<BeliefView> = Box::new(move || BeliefView(make()));
                 Box::new(Dagger::new(self.dagger.clone(), seed, make, expert)?)
-            }
-        })
-    }
-    fn evaluator(&self, seed: u64) -> Result<Box<dyn Trainer>> {
-        let make = self.pomdp.factory(self.pomdp.load()?)?;
-        Ok(match self.learner_input {
-            LearnerInput::History => Box::new(Dagger::new(self.dagger.clone(), seed, make, NoExpert)?),
-            LearnerInput::Belief => {
-                let make: EnvFactory<BeliefView> = Box::new(move || BeliefView(make()));
-                Box::new(Dagger::new(self.dagger.clone(), seed, make, NoExpert)?)
             }
         })
     }

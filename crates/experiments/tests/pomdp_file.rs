@@ -195,11 +195,9 @@ fn the_file_agents_train_imitate_and_report_the_discounted_return() {
     let moved_expert = d.join("moved-expert");
     std::fs::rename(d.join("file-pomdp-expert"), &moved_expert).unwrap();
     assert_eq!(ok(eval_learner(&[])).stdout, learner_before);
-    std::fs::rename(&moved_expert, d.join("file-pomdp-expert")).unwrap();
     // The same for the learner that reads the belief (the ablation builds its own learner):
     // evaluated again on its final evaluation's episodes, it reads the manifest's return.
     let belief_learner = d.join("belief-learner");
-    std::fs::rename(d.join("file-pomdp-expert"), &moved_expert).unwrap();
     let fin = &manifest(&belief_learner)["final_eval"];
     let episodes = fin["episodes"].to_string();
     let mut extra = vec!["--episodes", episodes.as_str()];
@@ -217,7 +215,13 @@ fn the_file_agents_train_imitate_and_report_the_discounted_return() {
     let line: serde_json::Value = serde_json::from_slice(&before).unwrap();
     let stderr = line["discounted_return_stderr"].as_f64().unwrap();
     assert!(stderr.is_finite() && stderr >= 0.0, "{line}");
+    // `--compare` is Finger's, refused before the checkpoint is read: even without one.
+    let ck = expert_dir.join("checkpoint/latest.safetensors");
+    let aside = expert_dir.join("checkpoint/aside");
+    std::fs::rename(&ck, &aside).unwrap();
+    assert!(refused(&eval(&[])).contains("has no checkpoint"));
     assert!(refused(&eval(&["--compare"])).contains("Finger's scripted policies"));
+    std::fs::rename(&aside, &ck).unwrap();
     // The expert's file changed since it was trained: DAgger on the changed file is refused
     // (its hash is no longer the expert's).
     std::fs::write(&file, tiger().replace("-100", "-50")).unwrap();
